@@ -1,0 +1,18 @@
+"""lerobot-care: Consistency-Aware Robust Execution (CARE) for LeRobot chunking policies."""
+
+from lerobot_care.care.config import PAPER_TAU, CareConfig
+from lerobot_care.care.selection import select_execution_length
+
+__version__ = "0.1.0"
+__all__ = ["CareConfig", "PAPER_TAU", "select_execution_length", "install"]
+
+
+def install() -> None:
+    """Register CARE with LeRobot (policy types and lerobot-eval telemetry). Runs on import."""
+    from lerobot_care import eval_hooks, registry
+
+    registry.install()
+    eval_hooks.install()
+
+
+install()

@@ -1,0 +1,166 @@
+"""CarePolicyMixin: replaces a LeRobot policy's shared action queue with per-env CARE execution.
+
+It overrides only ``select_action`` and ``reset``. With ``config.care.tau`` unset both defer to the
+wrapped LeRobot class untouched, so the policy is vanilla LeRobot action for action.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from .buffer import ChunkBuffer
+from .selection import select_execution_length
+
+
+@dataclass(frozen=True)
+class InferenceRecord:
+    """One env's view of one policy inference under CARE."""
+
+    env: int  # row of the env in the evaluated batch
+    step: int  # env step (since reset) at which the chunk was inferred
+    length: int  # selected execution length H
+    curve: tuple[float, ...]  # R_1 .. R_Hmax; all zeros on a cold start
+    cold_start: bool
+    policy_time_s: float  # wall time of the chunk inference this env took part in
+    batch_size: int  # how many envs shared that inference call
+
+
+def batch_size_of(batch: dict[str, Any]) -> int:
+    for value in batch.values():
+        if isinstance(value, Tensor) and value.dim() > 0:
+            return value.shape[0]
+    raise ValueError(f"cannot infer the batch size: no batched tensor among keys {sorted(batch)}")
+
+
+def slice_batch(batch: dict[str, Any], idx: Tensor, batch_size: int) -> dict[str, Any]:
+    """Rows ``idx`` of every batched tensor and list in ``batch`` (recursively); others pass through."""
+    rows = idx.tolist()
+    out: dict[str, Any] = {}
+    for key, value in batch.items():
+        if isinstance(value, Tensor) and value.dim() > 0 and value.shape[0] == batch_size:
+            out[key] = value[idx.to(value.device)]
+        elif isinstance(value, (list, tuple)) and len(value) == batch_size:
+            out[key] = type(value)(value[i] for i in rows)
+        elif isinstance(value, dict):
+            out[key] = slice_batch(value, idx, batch_size)
+        else:
+            out[key] = value
+    return out
+
+
+class CarePolicyMixin:
+    """Put first in the bases of a LeRobot policy subclass: ``class X(CarePolicyMixin, PI0Policy)``.
+
+    Per-model adapters override the two hooks ``_care_observe`` (state a policy must update every
+    step, e.g. Diffusion's observation history) and ``_care_predict_chunk`` (the full chunk A_t for a
+    sub-batch of envs, in the normalized action space that ``predict_action_chunk`` returns).
+    """
+
+    def reset(self) -> None:
+        super().reset()
+        self._care_buffer: ChunkBuffer | None = None
+        self._care_h_max: int | None = None
+        self._care_log: list[tuple] = []
+
+    # ---- hooks -------------------------------------------------------------------------------
+    def _care_observe(self, batch: dict[str, Any]) -> None:
+        """Called with the full batch at every step, before any inference. Default: nothing to do."""
+
+    def _care_predict_chunk(self, batch: dict[str, Any], idx: Tensor) -> Tensor:
+        """The new chunk (b, K, D) for the envs ``idx``, whose rows ``batch`` already holds."""
+        return self.predict_action_chunk(batch)
+
+    # ---- the execution rule ------------------------------------------------------------------
+    def select_action(self, batch: dict[str, Any], *args, **kwargs) -> Tensor:
+        care = self.config.care
+        if not care.enabled:
+            return super().select_action(batch, *args, **kwargs)
+        if args or kwargs:
+            raise TypeError("CARE's select_action takes only the observation batch")
+        self.eval()
+        with torch.no_grad():
+            self._care_observe(batch)
+            bsz = batch_size_of(batch)
+            buf = self._care_buffer
+            if buf is not None and buf.batch_size != bsz:
+                raise ValueError(
+                    f"batch size changed from {buf.batch_size} to {bsz} without policy.reset()"
+                )
+            idx = torch.arange(bsz) if buf is None else buf.due()
+            if idx.numel() > 0:
+                buf = self._care_infer(batch, idx.to("cpu"), bsz)
+            return buf.pop()
+
+    def _care_infer(self, batch: dict[str, Any], idx: Tensor, bsz: int) -> ChunkBuffer:
+        care = self.config.care
+        sub = batch if idx.numel() == bsz else slice_batch(batch, idx, bsz)
+        t0 = time.perf_counter()
+        chunk = self._care_predict_chunk(sub, idx)
+        policy_time = time.perf_counter() - t0
+        buf = self._care_buffer
+        if buf is None:
+            self._care_h_max = care.horizon_cap(chunk.shape[1], where=f"policy type {self.name!r}")
+            buf = self._care_buffer = ChunkBuffer(
+                bsz, chunk.shape[1], chunk.shape[2], dtype=chunk.dtype, device=chunk.device
+            )
+        idx = idx.to(buf.chunks.device)
+        h_max = self._care_h_max
+        reference, warm = buf.reference(idx, h_max)
+        lengths, curve = select_execution_length(
+            chunk, reference, tau=care.tau, gamma=care.gamma, max_length=h_max, eps=care.eps
+        )
+        cold = ~warm
+        if cold.any():  # Algorithm 1, line 2: no previous chunk -> H_init
+            lengths = torch.where(cold, torch.full_like(lengths, care.init_length), lengths)
+            curve = curve.masked_fill(cold.unsqueeze(1), 0.0)
+        self._care_log.append((idx, buf.steps[idx].clone(), lengths, curve, cold, policy_time))
+        buf.start(idx, chunk, lengths)
+        return buf
+
+    # ---- telemetry ---------------------------------------------------------------------------
+    @property
+    def care_telemetry(self) -> list[InferenceRecord]:
+        """Every (inference, env) pair since the last ``reset()``, in call order."""
+        records = []
+        for idx, steps, lengths, curve, cold, dt in getattr(self, "_care_log", []):
+            n = idx.numel()
+            for env, step, length, row, is_cold in zip(
+                idx.tolist(), steps.tolist(), lengths.tolist(), curve.tolist(), cold.tolist(), strict=True
+            ):
+                records.append(InferenceRecord(env, step, length, tuple(row), is_cold, dt, n))
+        return records
+
+    def care_episode_summaries(self, episode_lengths: list[int]) -> list[dict]:
+        """Per-env summary of the current rollout, counting only inferences before each env's end.
+
+        ``episode_lengths[i]`` is the number of steps env ``i`` actually ran (LeRobot keeps stepping
+        finished envs until the whole batch is done; those extra inferences are not counted).
+        """
+        per_env: list[list[InferenceRecord]] = [[] for _ in episode_lengths]
+        for rec in self.care_telemetry:
+            if rec.env < len(per_env) and rec.step < episode_lengths[rec.env]:
+                per_env[rec.env].append(rec)
+        summaries = []
+        for n_steps, recs in zip(episode_lengths, per_env, strict=True):
+            summaries.append(
+                {
+                    "n_steps": int(n_steps),
+                    "n_inferences": len(recs),
+                    "mean_execution_length": _mean([r.length for r in recs]),
+                    "mean_policy_time_s": _mean([r.policy_time_s for r in recs]),
+                    "execution_lengths": [r.length for r in recs],
+                }
+            )
+        return summaries
+
+    def care_telemetry_dicts(self) -> list[dict]:
+        return [asdict(r) for r in self.care_telemetry]
+
+
+def _mean(xs: list[float]) -> float | None:
+    return float(sum(xs) / len(xs)) if xs else None

@@ -1,0 +1,81 @@
+"""Adds CARE telemetry to the stock ``lerobot-eval``: a ``care`` block per task in eval_info.json.
+
+Two thin wrappers around functions of ``lerobot.scripts.lerobot_eval``:
+- ``rollout``: after each batched rollout, asks the policy for per-episode summaries cut at each
+  env's first ``done`` (LeRobot keeps stepping finished envs until the whole batch is done);
+- ``run_one``: attaches the task's episodes to its metrics, i.e. ``per_task[i]["metrics"]["care"]``.
+Policies without CARE enabled are left alone, so eval_info.json is unchanged for them.
+"""
+
+from __future__ import annotations
+
+import functools
+import threading
+
+import torch
+
+_state = threading.local()
+_INSTALLED = False
+
+
+def _care_enabled(policy) -> bool:
+    care = getattr(getattr(policy, "config", None), "care", None)
+    return bool(care is not None and care.enabled and hasattr(policy, "care_episode_summaries"))
+
+
+def episode_lengths(done: torch.Tensor) -> list[int]:
+    """Steps each env really ran: index of its first ``done`` + 1 (the rollout's length if never)."""
+    done = done.to(torch.bool)
+    first = torch.argmax(done.to(torch.int64), dim=1)
+    never = ~done.any(dim=1)
+    first = torch.where(never, torch.full_like(first, done.shape[1] - 1), first)
+    return (first + 1).tolist()
+
+
+def summarize_task(episodes: list[dict], n_episodes: int) -> dict:
+    episodes = episodes[:n_episodes]
+    lengths = [h for ep in episodes for h in ep["execution_lengths"]]
+    return {
+        "episodes": episodes,
+        "n_episodes": len(episodes),
+        "mean_inferences_per_episode": _mean([ep["n_inferences"] for ep in episodes]),
+        "mean_execution_length": _mean(lengths),
+        "mean_policy_time_s": _mean([ep["mean_policy_time_s"] for ep in episodes if ep["mean_policy_time_s"]]),
+    }
+
+
+def _mean(xs):
+    return float(sum(xs) / len(xs)) if xs else None
+
+
+def install() -> None:
+    global _INSTALLED
+    if _INSTALLED:
+        return
+    from lerobot.scripts import lerobot_eval
+
+    original_rollout = lerobot_eval.rollout
+    original_run_one = lerobot_eval.run_one
+
+    @functools.wraps(original_rollout)
+    def rollout(env, policy, *args, **kwargs):
+        out = original_rollout(env, policy, *args, **kwargs)
+        sink = getattr(_state, "episodes", None)
+        if sink is not None and _care_enabled(policy):
+            sink.extend(policy.care_episode_summaries(episode_lengths(out["done"])))
+        return out
+
+    @functools.wraps(original_run_one)
+    def run_one(task_group, task_id, env, **kwargs):
+        _state.episodes = []
+        try:
+            tg, tid, metrics = original_run_one(task_group, task_id, env, **kwargs)
+            if _care_enabled(kwargs.get("policy")):
+                metrics["care"] = summarize_task(_state.episodes, kwargs["n_episodes"])
+        finally:
+            _state.episodes = None
+        return tg, tid, metrics
+
+    lerobot_eval.rollout = rollout
+    lerobot_eval.run_one = run_one
+    _INSTALLED = True

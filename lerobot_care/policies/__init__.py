@@ -1,0 +1,1 @@
+"""Thin CARE subclasses of LeRobot policies, one configuration/modeling/processor triple per type."""

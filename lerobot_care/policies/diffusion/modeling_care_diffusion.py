@@ -1,0 +1,33 @@
+"""CareDiffusionPolicy: LeRobot's DiffusionPolicy executing the CARE-selected prefix, per env."""
+
+import torch
+from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
+from lerobot.policies.utils import populate_queues
+from lerobot.utils.constants import ACTION, OBS_IMAGES
+
+from lerobot_care.care.mixin import CarePolicyMixin
+
+from .configuration_care_diffusion import CareDiffusionConfig
+
+
+class CareDiffusionPolicy(CarePolicyMixin, DiffusionPolicy):
+    config_class = CareDiffusionConfig
+    name = "diffusion"
+
+    def _care_observe(self, batch):
+        # Same observation history as DiffusionPolicy.select_action keeps: it must grow every step,
+        # also on steps where no chunk is inferred.
+        batch = {k: v for k, v in batch.items() if k != ACTION}
+        if self.config.image_features:
+            batch[OBS_IMAGES] = torch.stack([batch[key] for key in self.config.image_features], dim=-4)
+        self._queues = populate_queues(self._queues, batch)
+
+    def _care_predict_chunk(self, batch, idx):
+        # predict_action_chunk stacks the *whole* batch's history from the shared queues; take the
+        # rows of the envs that need a chunk, then run the same generate_actions call.
+        history = {
+            k: torch.stack(list(q), dim=1)[idx.to(q[0].device)]
+            for k, q in self._queues.items()
+            if k != ACTION and len(q) > 0
+        }
+        return self.diffusion.generate_actions(history)

@@ -1,0 +1,12 @@
+"""CarePI05Policy: LeRobot's PI05Policy executing the CARE-selected prefix of each chunk, per env."""
+
+from lerobot.policies.pi05.modeling_pi05 import PI05Policy
+
+from lerobot_care.care.mixin import CarePolicyMixin
+
+from .configuration_care_pi05 import CarePI05Config
+
+
+class CarePI05Policy(CarePolicyMixin, PI05Policy):
+    config_class = CarePI05Config
+    name = "pi05"

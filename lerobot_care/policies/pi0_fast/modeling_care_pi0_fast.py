@@ -1,0 +1,24 @@
+"""CarePI0FastPolicy: LeRobot's PI0FastPolicy executing the CARE-selected prefix of each chunk, per env."""
+
+from lerobot.policies.pi0_fast.modeling_pi0_fast import PI0FastPolicy
+
+from lerobot_care.care.mixin import CarePolicyMixin
+
+from .configuration_care_pi0_fast import CarePI0FastConfig
+
+
+class CarePI0FastPolicy(CarePolicyMixin, PI0FastPolicy):
+    config_class = CarePI0FastConfig
+    name = "pi0_fast"
+
+    def _care_predict_chunk(self, batch, idx):
+        # PI0FastPolicy.predict_action_chunk detokenizes only `n_action_steps` actions
+        # (modeling_pi0_fast.py, `action_horizon = self.config.n_action_steps`), while the FAST tokens
+        # encode the whole `chunk_size` horizon the model was trained on. CARE needs the full chunk to
+        # build its reference, so decode `chunk_size` steps for the duration of the call.
+        n_action_steps = self.config.n_action_steps
+        self.config.n_action_steps = self.config.chunk_size
+        try:
+            return self.predict_action_chunk(batch)
+        finally:
+            self.config.n_action_steps = n_action_steps
