@@ -5,11 +5,16 @@ Two thin wrappers around functions of ``lerobot.scripts.lerobot_eval``:
   env's first ``done`` (LeRobot keeps stepping finished envs until the whole batch is done);
 - ``run_one``: attaches the task's episodes to its metrics, i.e. ``per_task[i]["metrics"]["care"]``.
 Policies without CARE enabled are left alone, so eval_info.json is unchanged for them.
+
+``LEROBOT_CARE_MAX_EPISODE_STEPS=N`` (opt-in) caps every rollout at N env steps, for smoke runs and
+for protocols with a shorter horizon than LeRobot's env wrapper hard-codes (Meta-World: 500 steps).
 """
 
 from __future__ import annotations
 
 import functools
+import logging
+import os
 import threading
 
 import torch
@@ -48,6 +53,19 @@ def _mean(xs):
     return float(sum(xs) / len(xs)) if xs else None
 
 
+def max_episode_steps_override() -> int | None:
+    raw = os.environ.get("LEROBOT_CARE_MAX_EPISODE_STEPS")
+    if raw in (None, ""):
+        return None
+    try:
+        value = int(raw)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ValueError(f"LEROBOT_CARE_MAX_EPISODE_STEPS must be a positive integer, got {raw!r}")
+    return value
+
+
 def install() -> None:
     global _INSTALLED
     if _INSTALLED:
@@ -59,6 +77,10 @@ def install() -> None:
 
     @functools.wraps(original_rollout)
     def rollout(env, policy, *args, **kwargs):
+        cap = max_episode_steps_override()
+        if cap is not None:
+            limit = min(cap, env.call("_max_episode_steps")[0])
+            env.call("set_wrapper_attr", "_max_episode_steps", limit)
         out = original_rollout(env, policy, *args, **kwargs)
         sink = getattr(_state, "episodes", None)
         if sink is not None and _care_enabled(policy):
@@ -72,6 +94,10 @@ def install() -> None:
             tg, tid, metrics = original_run_one(task_group, task_id, env, **kwargs)
             if _care_enabled(kwargs.get("policy")):
                 metrics["care"] = summarize_task(_state.episodes, kwargs["n_episodes"])
+                summary = {k: v for k, v in metrics["care"].items() if k != "episodes"}
+                logging.info("CARE telemetry %s/%s: %s", tg, tid, summary)
+                for i, ep in enumerate(metrics["care"]["episodes"]):
+                    logging.info("CARE episode %d: execution lengths %s", i, ep["execution_lengths"])
         finally:
             _state.episodes = None
         return tg, tid, metrics
