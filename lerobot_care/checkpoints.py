@@ -1,4 +1,8 @@
-"""Builds small real LeRobot checkpoints on disk (random weights, synthetic stats), fully offline."""
+"""Builds small real LeRobot checkpoints on disk (random weights, synthetic stats), fully offline.
+
+Used by the smoke run and the tests: until the project ships a trained policy, these stand in
+for a checkpoint directory with the layout lerobot-eval expects.
+"""
 
 from __future__ import annotations
 
@@ -68,3 +72,22 @@ def save_checkpoint(directory: Path, policy_type: str, features, action, seed: i
     pre.save_pretrained(directory)
     post.save_pretrained(directory)
     return directory
+
+
+def main() -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(description="Save a random-weight ACT checkpoint for smoke runs.")
+    parser.add_argument("output_dir", type=Path)
+    parser.add_argument("--env", choices=["metaworld", "libero"], default="metaworld")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    features, action = (
+        (METAWORLD_FEATURES, METAWORLD_ACTION) if args.env == "metaworld" else (LIBERO_FEATURES, LIBERO_ACTION)
+    )
+    save_checkpoint(args.output_dir, "act", features, action, seed=args.seed, **TINY_ACT)
+    print(f"saved random-weight ACT checkpoint for {args.env} to {args.output_dir}")
+
+
+if __name__ == "__main__":
+    main()
