@@ -174,3 +174,17 @@ def test_rows_are_independent(pair, tau, gamma):
     perm = torch.randperm(a.shape[0])
     lp, _ = select_execution_length(a[perm], ref[perm], tau=tau, gamma=gamma, max_length=h_max)
     assert lp.tolist() == lengths[perm].tolist()
+
+
+@settings(max_examples=80, deadline=None)
+@given(chunk_pairs(), st.floats(0.01, 5), st.floats(0.05, 1.0))
+def test_numpy_and_torch_paths_agree(pair, tau, gamma):
+    from lerobot_care.care.selection import _rule_numpy, _rule_torch
+
+    a, ref, h_max = pair
+    a[0, 0, 0] = float("nan") if a.shape[0] > 1 else a[0, 0, 0]
+    ln, cn = _rule_numpy(a, ref, tau, gamma, h_max, 1e-6)
+    lt, ct = _rule_torch(a, ref, tau, gamma, h_max, 1e-6)
+    torch.testing.assert_close(cn, ct, rtol=1e-5, atol=1e-5)
+    near = (ct - tau).abs().min(dim=-1).values < 1e-4
+    assert torch.equal(ln[~near], lt[~near])

@@ -185,21 +185,19 @@ def test_pi0_fast_fast_tokenizer_round_trip():
 
 
 @dataclass
-class _PI0ConfigWithExtra(tp._vanilla_config_cls("pi0")):  # noqa: SLF001
+class _PI0ConfigWithExtra(tp.vanilla_config_cls("pi0")):
     care_extra: float = 0.25
 
 
 @dataclass
-class _XVLAConfigWithExtra(tp._vanilla_config_cls("xvla")):  # noqa: SLF001
+class _XVLAConfigWithExtra(tp.vanilla_config_cls("xvla")):
     care_extra: float = 0.25
 
 
 @pytest.mark.parametrize("config_cls", [_PI0ConfigWithExtra, _XVLAConfigWithExtra], ids=["pi0", "xvla"])
 def test_config_and_policy_subclasses(config_cls):
-    from lerobot.policies.factory import get_policy_class
-
     policy_type = "pi0" if config_cls is _PI0ConfigWithExtra else "xvla"
-    policy_cls = type("SubPolicy", (get_policy_class(policy_type),), {})
+    policy_cls = type("SubPolicy", (tp.vanilla_policy_cls(policy_type),), {})
     policy, pre, post = tp.make_tiny_policy(policy_type, config_cls=config_cls, policy_cls=policy_cls, care_extra=0.5)
     assert type(policy) is policy_cls and type(policy.config) is config_cls
     assert policy.config.care_extra == 0.5
@@ -237,3 +235,33 @@ def test_patches_are_restored_after_construction():
     pg = policy.model.paligemma_with_expert.paligemma
     assert type(pg) is PaliGemmaForConditionalGenerationWithPiGemma
     assert pg.config.text_config.hidden_size == tp.TINY_GEMMA["gemma_2b"]["width"]
+
+
+@pytest.mark.parametrize("policy_type", ALL_TYPES)
+def test_two_cameras_and_odd_tasks(policy_type):
+    cfg = tp.make_tiny_config(policy_type, cameras=2)
+    policy, pre, _ = tp.make_tiny_policy(policy_type, config=cfg)
+    assert len([k for k in policy.config.image_features if "empty_camera" not in k]) == 2
+    batch = tp.make_tiny_batch(policy.config, 3, task=["open the drawer", "Pick up the red cube", "xyzzy frobnicate"])
+    chunk = tp.predict_action_chunk_online(policy, pre(batch))
+    assert chunk.shape == (3, EXPECTED_CHUNK_LEN[policy_type], tp.ACTION_DIM)
+    _assert_finite(chunk)
+
+
+@pytest.mark.parametrize("policy_type", ["pi0", "pi0_fast"])
+def test_save_and_reload_inside_tiny_construction_env(policy_type, tmp_path):
+    from lerobot.policies.factory import make_pre_post_processors
+
+    policy, pre, post = _build(policy_type)[:3]
+    policy.save_pretrained(tmp_path)
+    pre.save_pretrained(tmp_path)
+    post.save_pretrained(tmp_path)
+    with tp.tiny_construction_env(policy_type, policy.config):
+        policy2 = tp.vanilla_policy_cls(policy_type).from_pretrained(tmp_path)
+        pre2, _ = make_pre_post_processors(policy2.config, pretrained_path=str(tmp_path))
+    batch = tp.make_tiny_batch(policy.config, B)
+    torch.manual_seed(0)
+    a = policy.predict_action_chunk(pre(batch))
+    torch.manual_seed(0)
+    b = policy2.predict_action_chunk(pre2(batch))
+    assert torch.allclose(a, b)

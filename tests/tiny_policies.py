@@ -488,12 +488,42 @@ def shrink_pi_models(
 # --------------------------------------------------------------------------------------
 # Configs
 # --------------------------------------------------------------------------------------
-def _vanilla_config_cls(policy_type: str) -> type[PreTrainedConfig]:
-    if policy_type not in SUPPORTED_POLICY_TYPES:
+# Explicit vanilla classes. NOT resolved through the draccus registry / get_policy_class:
+# a plugin (e.g. lerobot_care.registry.install()) may re-point "pi0" etc. at its subclasses.
+_VANILLA_CLASSES: dict[str, tuple[str, str, str]] = {
+    # type: (package, config class, policy class); modules are <package>.configuration_<type> etc.
+    "pi0": ("lerobot.policies.pi0", "PI0Config", "PI0Policy"),
+    "pi05": ("lerobot.policies.pi05", "PI05Config", "PI05Policy"),
+    "pi0_fast": ("lerobot.policies.pi0_fast", "PI0FastConfig", "PI0FastPolicy"),
+    "smolvla": ("lerobot.policies.smolvla", "SmolVLAConfig", "SmolVLAPolicy"),
+    "xvla": ("lerobot.policies.xvla", "XVLAConfig", "XVLAPolicy"),
+    "act": ("lerobot.policies.act", "ACTConfig", "ACTPolicy"),
+    "diffusion": ("lerobot.policies.diffusion", "DiffusionConfig", "DiffusionPolicy"),
+}
+
+
+def _check_type(policy_type: str) -> tuple[str, str, str]:
+    if policy_type not in _VANILLA_CLASSES:
         raise ValueError(f"Unsupported policy type {policy_type!r}; expected one of {SUPPORTED_POLICY_TYPES}")
-    # Importing the factory registers all built-in config classes.
-    importlib.import_module("lerobot.policies.factory")
-    return PreTrainedConfig.get_choice_class(policy_type)
+    return _VANILLA_CLASSES[policy_type]
+
+
+def vanilla_config_cls(policy_type: str) -> type[PreTrainedConfig]:
+    """The stock LeRobot config class for ``policy_type`` (independent of registry patches)."""
+    pkg, cfg_name, _ = _check_type(policy_type)
+    return getattr(importlib.import_module(f"{pkg}.configuration_{policy_type}"), cfg_name)
+
+
+def vanilla_policy_cls(policy_type: str) -> type:
+    """The stock LeRobot policy class for ``policy_type`` (independent of registry patches)."""
+    pkg, _, pol_name = _check_type(policy_type)
+    return getattr(importlib.import_module(f"{pkg}.modeling_{policy_type}"), pol_name)
+
+
+def vanilla_processor_factory(policy_type: str):
+    """The stock ``make_<type>_pre_post_processors`` function."""
+    pkg, _, _ = _check_type(policy_type)
+    return getattr(importlib.import_module(f"{pkg}.processor_{policy_type}"), f"make_{policy_type}_pre_post_processors")
 
 
 def _features(cameras: int, image_shape=IMAGE_SHAPE) -> tuple[dict, dict]:
@@ -630,7 +660,7 @@ def make_tiny_config(
     (3, 32, 32), ``action`` (7,). ``chunk_size`` (diffusion: ``horizon``) = 8,
     ``n_action_steps`` = 4. ``overrides`` are passed to the config constructor last.
     """
-    vanilla = _vanilla_config_cls(policy_type)
+    vanilla = vanilla_config_cls(policy_type)
     cls = config_cls or vanilla
     if not issubclass(cls, vanilla):
         raise TypeError(f"config_cls {cls} must be a subclass of {vanilla}")
@@ -667,8 +697,14 @@ def make_tiny_dataset_stats(config: PreTrainedConfig) -> dict[str, dict[str, tor
 # Policies
 # --------------------------------------------------------------------------------------
 @contextlib.contextmanager
-def _construction_env(policy_type: str, config: PreTrainedConfig) -> Iterator[None]:
-    """Everything needed (offline) while the policy and its processors are constructed."""
+def tiny_construction_env(policy_type: str, config: PreTrainedConfig) -> Iterator[None]:
+    """Everything needed (offline) while a tiny policy and its processors are constructed.
+
+    pi0/pi05: PaliGemma tokenizer redirect + ``shrink_pi_models``; pi0_fast: FAST processor
+    redirect + ``shrink_pi_models``; other types: nothing. Also wrap
+    ``Policy.from_pretrained(dir)`` / ``make_pre_post_processors(cfg, pretrained_path=dir)`` of a
+    saved tiny policy in it (otherwise pi* would be rebuilt at full size / hit the Hub).
+    """
     with contextlib.ExitStack() as stack:
         if policy_type in ("pi0", "pi05"):
             tok_dir = tiny_paligemma_tokenizer_dir(0, 128)
@@ -678,7 +714,11 @@ def _construction_env(policy_type: str, config: PreTrainedConfig) -> Iterator[No
             fast_dir = config.action_tokenizer_name
             stack.enter_context(
                 offline_hub_redirects(
-                    processors={fast_dir: functools.partial(load_tiny_fast_processor, fast_dir)}
+                    # ActionTokenizerProcessorStep.get_config() does not serialize
+                    # `paligemma_tokenizer_name`, so a reloaded pipeline falls back to the
+                    # hard-coded Hub id: map it to the same local stand-in.
+                    tokenizers={PALIGEMMA_TOKENIZER_HUB_ID: config.text_tokenizer_name},
+                    processors={fast_dir: functools.partial(load_tiny_fast_processor, fast_dir)},
                 )
             )
             vocab = len(_load_tokenizer(config.text_tokenizer_name))
@@ -698,15 +738,13 @@ def _make_processors(policy_type: str, config: PreTrainedConfig, stats):
     """
     from lerobot.policies.factory import make_pre_post_processors
 
-    vanilla = _vanilla_config_cls(policy_type)
-    if type(config) is vanilla:
+    if type(config) is vanilla_config_cls(policy_type):
         return make_pre_post_processors(config, dataset_stats=stats)
     try:
         return make_pre_post_processors(config, dataset_stats=stats)
     except (ValueError, TypeError, ModuleNotFoundError, AttributeError) as e:
         logger.info("Processor factory did not resolve %s (%s); using vanilla %s processors", type(config), e, policy_type)
-        mod = importlib.import_module(f"lerobot.policies.{policy_type}.processor_{policy_type}")
-        return getattr(mod, f"make_{policy_type}_pre_post_processors")(config, dataset_stats=stats)
+        return vanilla_processor_factory(policy_type)(config, dataset_stats=stats)
 
 
 def make_tiny_policy(
@@ -725,19 +763,17 @@ def make_tiny_policy(
     and on CPU. A prepared ``config`` (e.g. from ``make_tiny_config``) may be passed instead
     of ``config_cls`` / ``overrides``.
     """
-    from lerobot.policies.factory import get_policy_class
-
     if config is None:
         config = make_tiny_config(policy_type, config_cls, **overrides)
     elif config_cls is not None or overrides:
         raise ValueError("pass either `config` or `config_cls`/overrides, not both")
-    vanilla_policy = get_policy_class(policy_type)
+    vanilla_policy = vanilla_policy_cls(policy_type)
     cls = policy_cls or vanilla_policy
     if not issubclass(cls, vanilla_policy):
         raise TypeError(f"policy_cls {cls} must be a subclass of {vanilla_policy}")
 
     torch.manual_seed(seed)
-    with _construction_env(policy_type, config):
+    with tiny_construction_env(policy_type, config):
         policy = cls(config)
         policy.to("cpu")
         policy.eval()
@@ -791,8 +827,13 @@ __all__ = [
     "make_tiny_policy",
     "make_tiny_batch",
     "make_tiny_dataset_stats",
+    "vanilla_config_cls",
+    "vanilla_policy_cls",
+    "vanilla_processor_factory",
     "shrink_pi_models",
     "offline_hub_redirects",
+    "tiny_construction_env",
+    "predict_action_chunk_online",
     "tiny_paligemma_tokenizer_dir",
     "tiny_fast_tokenizer_dir",
     "tiny_smolvlm_dir",
@@ -820,7 +861,7 @@ def predict_action_chunk_online(policy, batch: dict[str, Any], **kwargs: Any) ->
     * all others: ``predict_action_chunk`` is already self-contained (smolvla / xvla populate
       their own queues inside it), so it is called directly.
     """
-    if getattr(policy, "name", None) == "diffusion" or type(policy).__name__ == "DiffusionPolicy":
+    if any(c.__module__ == "lerobot.policies.diffusion.modeling_diffusion" for c in type(policy).__mro__):
         from lerobot.policies.utils import populate_queues
 
         batch = dict(batch)

@@ -6,6 +6,7 @@ execution lengths, so researchers can call it on chunks from any source.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -76,17 +77,56 @@ def select_execution_length(
     if reference.shape[1] < max_length:
         raise ValueError(f"reference has {reference.shape[1]} steps, fewer than max_length={max_length}")
 
+    if chunk.device.type == "cpu" and reference.device.type == "cpu":
+        return _rule_numpy(chunk, reference, tau, gamma, max_length, eps)
+    return _rule_torch(chunk, reference, tau, gamma, max_length, eps)
+
+
+def _rule_torch(chunk: Tensor, reference: Tensor, tau, gamma, max_length, eps) -> tuple[Tensor, Tensor]:
     a = chunk[:, :max_length].float()
     a_hat = reference[:, :max_length].float()
     # r_i (Section "Design of the Discrepancy Function"); its value lies in [0, 1).
     r = torch.linalg.vector_norm(a - a_hat, dim=-1) / (
         torch.linalg.vector_norm(a, dim=-1) + torch.linalg.vector_norm(a_hat, dim=-1) + eps
     )
-    # Any NaN/Inf entry at step i makes r_i NaN or Inf (inf-x, inf/inf, nan arithmetic), so checking
-    # r is enough to find every row with a non-finite value in its window.
-    bad = ~torch.isfinite(r).all(dim=-1, keepdim=True)
-    r = r.masked_fill(bad, float("inf"))
     curve = torch.cumsum(r * discount_weights(gamma, max_length, r.dtype, r.device), dim=-1)
+    # A NaN/Inf entry at step i makes r_i NaN or Inf (inf-x, inf/inf, nan arithmetic) and, r being
+    # >= 0, the cumulative sum carries it to the last step: checking R_Hmax finds every such row.
+    curve = curve.masked_fill(~torch.isfinite(curve[:, -1:]), float("inf"))
     # Length of the prefix with R_h <= tau (R is non-decreasing, so this is Algorithm 1's break).
     lengths = (curve <= tau).sum(dim=-1).clamp_(min=1)
     return lengths, curve
+
+
+def _rule_numpy(chunk: Tensor, reference: Tensor, tau, gamma, max_length, eps) -> tuple[Tensor, Tensor]:
+    """The same arithmetic as _rule_torch in NumPy. On CPU, per-op overhead dominates at these sizes,
+    so the norms and the discounted cumulative sum are written as small BLAS products
+    (benchmarks/bench_care_overhead.py measures the difference)."""
+    batch, _, dim = chunk.shape
+    a = chunk[:, :max_length].detach().float().numpy().reshape(-1, dim)
+    a_hat = reference[:, :max_length].detach().float().numpy().reshape(-1, dim)
+    ones, tri = _constants_np(gamma, max_length, dim)
+    d = a - a_hat
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        r = np.sqrt((d * d) @ ones) / (np.sqrt((a * a) @ ones) + np.sqrt((a_hat * a_hat) @ ones) + eps)
+        # curve[b, h] = sum_{i <= h} gamma**i r[b, i]: one product with the weighted upper triangle.
+        # A NaN/Inf anywhere in a row poisons the whole row here (x * 0 = NaN), which is then set to inf.
+        curve = r.reshape(batch, max_length) @ tri
+    bad = ~np.isfinite(curve[:, -1])
+    if bad.any():
+        curve[bad] = np.inf
+    lengths = np.maximum((curve <= tau).sum(axis=-1), 1).astype(np.int64)
+    return torch.from_numpy(lengths), torch.from_numpy(curve)
+
+
+_CONSTANTS_NP: dict[tuple[float, int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _constants_np(gamma: float, length: int, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    key = (float(gamma), int(length), int(dim))
+    found = _CONSTANTS_NP.get(key)
+    if found is None:
+        w = float(gamma) ** np.arange(length, dtype=np.float64)
+        tri = (np.triu(np.ones((length, length))) * w[:, None]).astype(np.float32)
+        found = _CONSTANTS_NP[key] = (np.ones(dim, dtype=np.float32), tri)
+    return found
