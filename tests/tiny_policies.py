@@ -15,8 +15,14 @@ Public API
     -> ``(policy, preprocessor, postprocessor)``
 ``make_tiny_batch(config, batch_size, seed=0, task="pick up the cube")``
 ``make_tiny_dataset_stats(config)``
+``predict_action_chunk_online(policy, preprocessed_batch, **kw)``  (select_action-style call;
+    needed for diffusion, see its docstring)
+``tiny_construction_env(policy_type, config)``  (wrap ``from_pretrained`` of a saved tiny policy)
 ``shrink_pi_models(vocab_size=...)``  (context manager, see below)
 ``offline_hub_redirects(tokenizers=..., processors=...)``  (context manager, see below)
+``vanilla_config_cls / vanilla_policy_cls / vanilla_processor_factory(policy_type)``
+    (stock LeRobot classes, resolved by import path, *not* via the registry, which
+    ``lerobot_care.registry.install()`` re-points at the CARE subclasses)
 
 Substitutions (all documented where they happen)
 -----------------------------------------------

@@ -1,0 +1,121 @@
+"""CARE through lerobot-train (subprocess), lerobot-rollout's inference engine, and the presets."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from lerobot.configs import parser
+from lerobot.configs.eval import EvalPipelineConfig
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.policies.factory import make_pre_post_processors
+from lerobot.rollout.context import _load_pretrained_policy
+from lerobot.rollout.inference.sync import SyncInferenceEngine
+
+import lerobot_care  # noqa: F401
+from lerobot_care.care.config import PAPER_TAU, CareConfig
+from lerobot_care.checkpoints import TINY_ACT, save_checkpoint
+from lerobot.configs.types import FeatureType, PolicyFeature
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOT_FEATURES = {
+    "observation.state": PolicyFeature(FeatureType.STATE, (6,)),
+    "observation.images.front": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),
+}
+ROBOT_ACTION = {"action": PolicyFeature(FeatureType.ACTION, (6,))}
+JOINTS = [f"joint_{i}.pos" for i in range(6)]
+
+
+def test_rollout_sync_engine_runs_care_per_tick(tmp_path):
+    """lerobot-rollout's path: PreTrainedConfig.from_pretrained(path, cli_overrides) -> the rollout
+    context's policy loader -> SyncInferenceEngine.get_action (select_action once per control tick)."""
+    ckpt = save_checkpoint(tmp_path / "ckpt", "act", ROBOT_FEATURES, ROBOT_ACTION, **TINY_ACT)
+    cfg = PreTrainedConfig.from_pretrained(ckpt, cli_overrides=["--care.tau=1.0"])
+    cfg.pretrained_path = ckpt
+    policy = _load_pretrained_policy(cfg)
+    assert type(policy).__name__ == "CareACTPolicy" and policy.config.care == CareConfig(tau=1.0)
+    pre, post = make_pre_post_processors(cfg, pretrained_path=str(ckpt))
+    features = {"action": {"dtype": "float32", "shape": (6,), "names": JOINTS}}
+    engine = SyncInferenceEngine(policy, pre, post, features, JOINTS, "pick", "cpu", "so_follower")
+    engine.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        frame = {
+            "observation.state": rng.normal(size=6).astype(np.float32),
+            "observation.images.front": rng.integers(0, 255, size=(48, 64, 3), dtype=np.uint8),
+        }
+        action = engine.get_action(frame)
+        assert action.shape == (6,) and torch.isfinite(action).all()
+    records = policy.care_telemetry
+    assert records[0].cold_start and records[0].length == 1
+    assert sum(r.length for r in records[:-1]) < 12 <= sum(r.length for r in records)
+
+
+def _make_dataset(root: Path):
+    from lerobot.datasets import LeRobotDataset
+
+    features = {
+        "observation.state": {"dtype": "float32", "shape": (6,), "names": JOINTS},
+        "observation.images.front": {"dtype": "image", "shape": (48, 64, 3), "names": ["height", "width", "channels"]},
+        "action": {"dtype": "float32", "shape": (6,), "names": JOINTS},
+    }
+    ds = LeRobotDataset.create(repo_id="local/care_train", fps=10, features=features, root=root, use_videos=False)
+    rng = np.random.default_rng(0)
+    for _ in range(2):
+        for _ in range(30):
+            ds.add_frame(
+                {
+                    "observation.state": rng.normal(size=6).astype(np.float32),
+                    "observation.images.front": rng.integers(0, 255, size=(48, 64, 3), dtype=np.uint8),
+                    "action": rng.normal(size=6).astype(np.float32),
+                    "task": "pick",
+                }
+            )
+        ds.save_episode()
+    ds.finalize()
+
+
+@pytest.mark.slow
+def test_lerobot_train_with_care_flag_saves_a_care_checkpoint(tmp_path):
+    _make_dataset(tmp_path / "data")
+    out = tmp_path / "train"
+    tiny = [f"--policy.{k}={v}" for k, v in TINY_ACT.items() if k != "pretrained_backbone_weights"]
+    cmd = [
+        str(Path(sys.executable).with_name("lerobot-train")), "--dataset.repo_id=local/care_train",
+        f"--dataset.root={tmp_path / 'data'}", "--policy.type=act", "--policy.care.tau=1.0",
+        "--policy.care.gamma=0.9", "--policy.device=cpu", "--policy.push_to_hub=false",
+        "--policy.pretrained_backbone_weights=null", *tiny, "--steps=2", "--batch_size=2", "--save_freq=2",
+        "--log_freq=1", "--num_workers=0", "--wandb.enable=false", f"--output_dir={out}",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    model_dir = out / "checkpoints" / "000002" / "pretrained_model"
+    assert "care" not in json.loads((model_dir / "config.json").read_text())
+    assert json.loads((model_dir / "care_config.json").read_text())["gamma"] == 0.9
+    assert PreTrainedConfig.from_pretrained(model_dir).care == CareConfig(tau=1.0, gamma=0.9)
+
+
+@pytest.mark.parametrize("preset", sorted((ROOT / "configs" / "policy").glob("care_*.yaml")), ids=lambda p: p.stem)
+def test_presets_parse_through_the_stock_eval_parser(preset, tmp_path, monkeypatch):
+    ckpt = save_checkpoint(tmp_path / "ckpt", "act", ROBOT_FEATURES, ROBOT_ACTION, **TINY_ACT)
+    model = preset.stem.removeprefix("care_")
+    expected_tau = 1.5 if model == "metaworld" else PAPER_TAU[model]
+    assert yaml.safe_load(preset.read_text())["policy"]["care"]["tau"] == expected_tau
+    seen = {}
+
+    @parser.wrap()
+    def main(cfg: EvalPipelineConfig):
+        seen["cfg"] = cfg
+
+    argv = [f"--config_path={preset}", f"--policy.path={ckpt}", "--env.type=metaworld", "--policy.care.gamma=0.9"]
+    monkeypatch.setattr(sys, "argv", ["lerobot-eval", *argv])
+    monkeypatch.setattr(parser, "_config_path_args", {})
+    monkeypatch.setattr(parser, "_config_yaml_overrides", {})
+    main()
+    assert seen["cfg"].policy.care == CareConfig(tau=expected_tau, gamma=0.9)
+    assert str(seen["cfg"].policy.pretrained_path) == str(ckpt)
