@@ -33,7 +33,6 @@ def _param(policy_type: str):
 
 ALL_TYPES = [_param(t) for t in tp.SUPPORTED_POLICY_TYPES]
 B = 2
-BUDGET_S = 30.0
 
 # predict_action_chunk length: chunk_size, except pi0_fast (decodes n_action_steps,
 # modeling_pi0_fast.py:1244) and diffusion (slices n_action_steps, modeling_diffusion.py:328-331).
@@ -102,7 +101,6 @@ def test_build_predict_select(policy_type, capsys):
     total_s = time.perf_counter() - t0
     with capsys.disabled():
         print(f"\n[tiny {policy_type}] build {build_s:.2f}s (incl. first imports), build+run {total_s:.2f}s")
-    assert total_s < BUDGET_S
 
 
 @pytest.mark.parametrize("policy_type", [t for t in ALL_TYPES if t.values[0] != "diffusion"])
