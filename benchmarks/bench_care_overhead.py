@@ -58,15 +58,16 @@ def make(care: CareConfig | None):
     return cls(cfg).eval()
 
 
-def episode(policy, observations) -> float:
+def episode(policy, observations) -> list[float]:
+    """Per-step select_action wall times of one episode."""
     policy.reset()
-    total = 0.0
+    times = []
     with torch.inference_mode():
         for obs in observations:
             t0 = time.perf_counter()
             policy.select_action(obs)
-            total += time.perf_counter() - t0
-    return total
+            times.append(time.perf_counter() - t0)
+    return times
 
 
 def main() -> None:
@@ -98,27 +99,41 @@ def main() -> None:
         for o in obs[1:40]:
             t0 = time.perf_counter()
             chunk = care.predict_action_chunk(dict(o))
-            t1 = time.perf_counter()
-            ref, _ = buf.reference(idx, H)
-            lengths, _ = select_execution_length(chunk, ref, tau=1.5, gamma=0.85, max_length=H)
-            buf.start(idx, chunk, lengths)
-            t2 = time.perf_counter()
-            chunk_times.append(t1 - t0)
-            decide_times.append(t2 - t1)
+            chunk_times.append(time.perf_counter() - t0)
+            for _ in range(20):  # the decision CARE runs after each inference, repeated for a stable figure
+                t1 = time.perf_counter()
+                ref, _ = buf.reference(idx, H)
+                lengths, _ = select_execution_length(chunk, ref, tau=1.5, gamma=0.85, max_length=H)
+                buf.start(idx, chunk, lengths)
+                decide_times.append(time.perf_counter() - t1)
     c, d = statistics.median(chunk_times), statistics.median(decide_times)
     print(f"[2] ACT (default size, CPU): chunk inference {c * 1e3:.2f} ms, CARE decision {d * 1e6:.1f} us, "
           f"(inference + decision) / inference = {(c + d) / c:.5f}x")
 
-    # [3] whole-episode policy latency, interleaved to share machine drift.
+    # [3] whole-episode policy latency, interleaved to share machine drift. Both run the same schedule
+    # (an inference every H steps), so steps split into inference steps and queue-pop steps.
+    infer_steps = set(range(0, args.steps, H))
+    per = {"vanilla": {"inf": [], "pop": [], "total": []}, "care": {"inf": [], "pop": [], "total": []}}
     ratios = []
     for _ in range(args.repeats):
-        tv = episode(vanilla, obs)
-        tc = episode(care, obs)
-        ratios.append(tc / tv)
-        print(f"    episode of {args.steps} steps: vanilla {tv:.3f} s, CARE {tc:.3f} s, ratio {tc / tv:.4f}x")
-    n_inf = len({r.step for r in care.care_telemetry})
-    print(f"[3] total select_action latency CARE / vanilla (same {n_inf} inferences): "
-          f"median {statistics.median(ratios):.4f}x over {args.repeats} paired runs")
+        for name, policy in (("vanilla", vanilla), ("care", care)):
+            times = episode(policy, obs)
+            per[name]["total"].append(sum(times))
+            per[name]["inf"] += [t for i, t in enumerate(times) if i in infer_steps]
+            per[name]["pop"] += [t for i, t in enumerate(times) if i not in infer_steps]
+        ratios.append(per["care"]["total"][-1] / per["vanilla"]["total"][-1])
+        print(f"    episode of {args.steps} steps: vanilla {per['vanilla']['total'][-1]:.3f} s, "
+              f"CARE {per['care']['total'][-1]:.3f} s, ratio {ratios[-1]:.4f}x")
+    assert sorted({r.step for r in care.care_telemetry}) == sorted(infer_steps), "schedules differ"
+    n_inf, n_pop = len(infer_steps), args.steps - len(infer_steps)
+    med = {k: {m: statistics.median(v[m]) for m in ("inf", "pop")} for k, v in per.items()}
+    composed = {k: n_inf * med[k]["inf"] + n_pop * med[k]["pop"] for k in med}
+    print(f"    median step time, inference steps: vanilla {med['vanilla']['inf'] * 1e3:.2f} ms, "
+          f"CARE {med['care']['inf'] * 1e3:.2f} ms; queue-pop steps: vanilla {med['vanilla']['pop'] * 1e6:.1f} us, "
+          f"CARE {med['care']['pop'] * 1e6:.1f} us")
+    print(f"[3] total select_action latency CARE / vanilla ({n_inf} inferences, {args.steps} steps): "
+          f"from per-step medians {composed['care'] / composed['vanilla']:.4f}x; "
+          f"paired whole episodes median {statistics.median(ratios):.4f}x over {args.repeats} runs")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
-"""Per-environment chunk buffer: which chunk each env is executing, its chosen length and cursor.
+"""Per-environment chunk buffer: which chunk each env is executing, its chosen length and position.
 
 LeRobot's own action queues are shared by the whole batch; CARE gives every env its own execution
-length, so each env row here has its own chunk, its own H and its own position in it.
+length, so each env row here has its own chunk, its own H and its own start step. Envs step in
+lockstep (one ``pop`` per ``select_action``), so the step counter is shared.
 """
 
 from __future__ import annotations
@@ -17,14 +18,22 @@ class ChunkBuffer:
         self.batch_size = batch_size
         self.chunks = torch.zeros(batch_size, chunk_length, action_dim, dtype=dtype, device=device)
         self.lengths = torch.zeros(batch_size, dtype=torch.long, device=device)  # H of the current chunk
-        self.cursor = torch.zeros(batch_size, dtype=torch.long, device=device)  # actions already executed
+        self.start_step = torch.zeros(batch_size, dtype=torch.long, device=device)  # step it began at
         self.has_chunk = torch.zeros(batch_size, dtype=torch.bool, device=device)
-        self.steps = torch.zeros(batch_size, dtype=torch.long, device=device)  # env steps since reset
+        self.t = 0  # env steps since reset, shared by all rows
         self._rows = torch.arange(batch_size, device=device)
+        self._next_due = 0  # no row is due before this step (cheap test on the hot path)
+        self._common_start: int | None = None  # set when every row's chunk began at the same step
+
+    def cursor(self) -> Tensor:
+        """How many actions of its current chunk each env has executed."""
+        return self.t - self.start_step
 
     def due(self) -> Tensor:
         """Indices of envs that have executed their whole prefix (or never had a chunk)."""
-        return torch.nonzero(self.cursor >= self.lengths, as_tuple=False).flatten()
+        if self.t < self._next_due:
+            return self._rows[:0]
+        return torch.nonzero(self.start_step + self.lengths <= self.t, as_tuple=False).flatten()
 
     def reference(self, idx: Tensor, max_length: int) -> tuple[Tensor, Tensor]:
         """The unexecuted tail A_prev[H_prev : H_prev + max_length] for rows ``idx`` (Algorithm 1, line 4).
@@ -39,13 +48,20 @@ class ChunkBuffer:
     def start(self, idx: Tensor, chunks: Tensor, lengths: Tensor) -> None:
         """Begin executing ``chunks`` (b, K, D) with prefix lengths ``lengths`` (b,) in rows ``idx``."""
         self.chunks[idx] = chunks.to(self.chunks.dtype)
-        self.lengths[idx] = lengths
-        self.cursor[idx] = 0
+        self.lengths[idx] = lengths.to(self.lengths.device)
+        self.start_step[idx] = self.t
         self.has_chunk[idx] = True
+        self._next_due = int((self.start_step + self.lengths).min())
+        if idx.numel() == self.batch_size:
+            self._common_start = self.t
+        elif self._common_start is not None and self._common_start != self.t:
+            self._common_start = None
 
     def pop(self) -> Tensor:
-        """The next action of every env, (B, D); advances each env by one step."""
-        actions = self.chunks[self._rows, self.cursor]
-        self.cursor += 1
-        self.steps += 1
+        """The next action of every env, (B, D); advances the shared step by one."""
+        if self._common_start is not None:
+            actions = self.chunks[:, self.t - self._common_start].clone()
+        else:
+            actions = self.chunks[self._rows, self.t - self.start_step]
+        self.t += 1
         return actions

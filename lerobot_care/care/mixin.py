@@ -85,15 +85,17 @@ class CarePolicyMixin:
         self.eval()
         with torch.no_grad():
             self._care_observe(batch)
-            bsz = batch_size_of(batch)
             buf = self._care_buffer
-            if buf is not None and buf.batch_size != bsz:
-                raise ValueError(
-                    f"batch size changed from {buf.batch_size} to {bsz} without policy.reset()"
-                )
-            idx = torch.arange(bsz) if buf is None else buf.due()
-            if idx.numel() > 0:
-                buf = self._care_infer(batch, idx.to("cpu"), bsz)
+            if buf is None:
+                bsz = batch_size_of(batch)
+                buf = self._care_infer(batch, torch.arange(bsz), bsz)
+            else:
+                bsz = batch_size_of(batch)
+                if bsz != buf.batch_size:
+                    raise ValueError(f"batch size changed from {buf.batch_size} to {bsz} without policy.reset()")
+                idx = buf.due()
+                if idx.numel() > 0:
+                    buf = self._care_infer(batch, idx.to("cpu"), bsz)
             return buf.pop()
 
     def _care_infer(self, batch: dict[str, Any], idx: Tensor, bsz: int) -> ChunkBuffer:
@@ -118,7 +120,7 @@ class CarePolicyMixin:
         if cold.any():  # Algorithm 1, line 2: no previous chunk -> H_init
             lengths = torch.where(cold, torch.full_like(lengths, care.init_length), lengths)
             curve = curve.masked_fill(cold.unsqueeze(1), 0.0)
-        self._care_log.append((idx, buf.steps[idx].clone(), lengths, curve, cold, policy_time))
+        self._care_log.append((idx, buf.t, lengths, curve, cold, policy_time))
         buf.start(idx, chunk, lengths)
         return buf
 
@@ -127,10 +129,10 @@ class CarePolicyMixin:
     def care_telemetry(self) -> list[InferenceRecord]:
         """Every (inference, env) pair since the last ``reset()``, in call order."""
         records = []
-        for idx, steps, lengths, curve, cold, dt in getattr(self, "_care_log", []):
+        for idx, step, lengths, curve, cold, dt in getattr(self, "_care_log", []):
             n = idx.numel()
-            for env, step, length, row, is_cold in zip(
-                idx.tolist(), steps.tolist(), lengths.tolist(), curve.tolist(), cold.tolist(), strict=True
+            for env, length, row, is_cold in zip(
+                idx.tolist(), lengths.tolist(), curve.tolist(), cold.tolist(), strict=True
             ):
                 records.append(InferenceRecord(env, step, length, tuple(row), is_cold, dt, n))
         return records

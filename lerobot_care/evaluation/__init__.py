@@ -1,0 +1,1 @@
+"""Evaluation: per-episode records (``records``), metrics over them (``metrics``), reports (``report``)."""

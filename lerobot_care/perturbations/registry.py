@@ -1,0 +1,80 @@
+"""Perturbations by name: the Perturbation protocol, the composite data_loss, and ``get`` / ``available``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import ClassVar, Protocol, runtime_checkable
+
+import torch
+
+from lerobot_care.perturbations.bounds import StateBounds
+from lerobot_care.perturbations.image import Blackout, MotionBlur, Normalization, Overexposure, PacketLoss
+from lerobot_care.perturbations.image import _check_normalization, image_keys
+from lerobot_care.perturbations.state import RandomState, StateSpike, ZeroFill, require_generator, state_of
+
+
+@runtime_checkable
+class Perturbation(Protocol):
+    """A one-step observation corruption: pure, seeded only by ``generator``, returning a new dict."""
+
+    id: str
+    modalities: frozenset[str]  # subset of {"image", "state"}
+
+    def __call__(
+        self,
+        obs: dict,
+        *,
+        generator: torch.Generator,
+        bounds: StateBounds | None = None,
+        clean: dict | None = None,
+    ) -> dict: ...
+
+
+@dataclass(frozen=True)
+class DataLoss:
+    """Blackout and zero_fill at once: every image and state value becomes 0 (Appendix, "Data loss")."""
+
+    id: ClassVar[str] = "data_loss"
+    modalities: ClassVar[frozenset[str]] = frozenset({"image", "state"})
+    image_normalization: Normalization | None = None  # passed to the blackout
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "image_normalization", _check_normalization(self.image_normalization))
+
+    def __call__(
+        self,
+        obs: dict,
+        *,
+        generator: torch.Generator,
+        bounds: StateBounds | None = None,
+        clean: dict | None = None,
+    ) -> dict:
+        require_generator(self.id, generator)
+        # Check both modalities up front, so the error names data_loss rather than a part of it.
+        image_keys(self.id, obs)
+        state_of(self.id, obs)
+        blacked = Blackout(self.image_normalization)(obs, generator=generator)
+        return ZeroFill()(blacked, generator=generator)
+
+
+_REGISTRY: dict[str, type] = {
+    cls.id: cls
+    for cls in (Blackout, Overexposure, MotionBlur, PacketLoss, ZeroFill, StateSpike, RandomState, DataLoss)
+}
+
+
+def available() -> list[str]:
+    """The perturbation ids, in the paper's order (four image, three state, one combined)."""
+    return list(_REGISTRY)
+
+
+def get(id: str, **params) -> Perturbation:  # noqa: A002 - "id" is the perturbation's name in every config
+    """The perturbation ``id`` built with ``params`` (e.g. ``get("overexposure", alpha=0.5)``)."""
+    if not isinstance(id, str) or id not in _REGISTRY:
+        raise ValueError(f"unknown perturbation id {id!r}; valid ids: {available()}")
+    cls = _REGISTRY[id]
+    valid = [f.name for f in fields(cls)]
+    unknown = sorted(set(params) - set(valid))
+    if unknown:
+        raise ValueError(f"perturbation {id!r} has no parameter(s) {unknown}; its parameters are {valid}")
+    return cls(**params)
