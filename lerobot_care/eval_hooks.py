@@ -12,20 +12,90 @@ for protocols with a shorter horizon than LeRobot's env wrapper hard-codes (Meta
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import os
 import threading
+from dataclasses import dataclass
 
 import torch
+
+from lerobot_care.perturbations.bounds import StateBounds
+from lerobot_care.perturbations.registry import Perturbation
+from lerobot_care.perturbations.schedule import ObservationCorruptor
 
 _state = threading.local()
 _INSTALLED = False
 
 
+@dataclass
+class PerturbationPlan:
+    """What to corrupt and when, for every rollout run while the plan is active (see ``perturbing``)."""
+
+    perturbation: Perturbation
+    armed_steps: list[int | None] | int  # one armed step per env, or one for all envs
+    duration: int = 1
+    bounds: StateBounds | None = None
+    seed: int = 0
+
+    def corruptor(self, num_envs: int) -> ObservationCorruptor:
+        steps = self.armed_steps if isinstance(self.armed_steps, list) else [self.armed_steps] * num_envs
+        if len(steps) != num_envs:
+            raise ValueError(f"{len(steps)} armed steps for a batch of {num_envs} envs")
+        return ObservationCorruptor(
+            self.perturbation, steps, duration=self.duration, bounds=self.bounds, seed=self.seed
+        )
+
+
+@contextlib.contextmanager
+def perturbing(plan: PerturbationPlan | None):
+    """Corrupt observations in every lerobot-eval rollout inside the block (None: clean)."""
+    previous = getattr(_state, "plan", None)
+    _state.plan = plan
+    try:
+        yield
+    finally:
+        _state.plan = previous
+
+
+class PerturbedEnvProcessor:
+    """Env preprocessor followed by the corruptor, which asks the policy which envs infer next."""
+
+    def __init__(self, inner, corruptor: ObservationCorruptor, policy) -> None:
+        self.inner, self.corruptor, self.policy = inner, corruptor, policy
+
+    def __call__(self, observation):
+        observation = self.inner(observation)
+        n = len(self.corruptor.schedules)
+        return self.corruptor(observation, self.policy.care_will_infer(n))
+
+
 def _care_enabled(policy) -> bool:
+    """Report telemetry for a CARE-class policy with CARE on, or with any policy under a perturbation."""
     care = getattr(getattr(policy, "config", None), "care", None)
-    return bool(care is not None and care.enabled and hasattr(policy, "care_episode_summaries"))
+    if care is None or not hasattr(policy, "care_episode_summaries"):
+        return False
+    return bool(care.enabled or getattr(_state, "plan", None) is not None)
+
+
+def annotate_perturbation(summaries: list[dict], corruptor: ObservationCorruptor | None, plan) -> list[dict]:
+    """Adds, per episode, the perturbation, its armed step, the inference step(s) hit and the
+    execution length chosen at each hit inference (the paper's Table 3 'perturbed' lengths)."""
+    for i, ep in enumerate(summaries):
+        if corruptor is None:
+            ep.update(perturbation="clean", armed_step=None, hit_step=None, perturbed_lengths=[])
+            continue
+        sched = corruptor.schedules[i]
+        hits = [s for s in sched.hit_steps if s < ep["n_steps"]]
+        ep.update(
+            perturbation=plan.perturbation.id,
+            armed_step=sched.armed_step,
+            hit_step=hits[0] if hits else None,
+            hit_steps=hits,
+            perturbed_lengths=[h for s, h in zip(ep["inference_steps"], ep["execution_lengths"]) if s in hits],
+        )
+    return summaries
 
 
 def episode_lengths(done: torch.Tensor) -> list[int]:
@@ -81,10 +151,20 @@ def install() -> None:
         if cap is not None:
             limit = min(cap, env.call("_max_episode_steps")[0])
             env.call("set_wrapper_attr", "_max_episode_steps", limit)
+        plan = getattr(_state, "plan", None)
+        corruptor = None
+        if plan is not None:
+            corruptor = plan.corruptor(env.num_envs)
+            if args:
+                args = (PerturbedEnvProcessor(args[0], corruptor, policy), *args[1:])
+            else:
+                kwargs["env_preprocessor"] = PerturbedEnvProcessor(kwargs["env_preprocessor"], corruptor, policy)
         out = original_rollout(env, policy, *args, **kwargs)
+        _state.last_corruptor = corruptor
         sink = getattr(_state, "episodes", None)
         if sink is not None and _care_enabled(policy):
-            sink.extend(policy.care_episode_summaries(episode_lengths(out["done"])))
+            summaries = policy.care_episode_summaries(episode_lengths(out["done"]))
+            sink.extend(annotate_perturbation(summaries, corruptor, plan) if plan is not None else summaries)
         return out
 
     @functools.wraps(original_run_one)

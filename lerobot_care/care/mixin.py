@@ -66,6 +66,8 @@ class CarePolicyMixin:
         self._care_buffer: ChunkBuffer | None = None
         self._care_h_max: int | None = None
         self._care_log: list[tuple] = []
+        self._vanilla_log: list[tuple[int, float]] = []  # (step, policy time) of vanilla inferences
+        self._vanilla_step = 0
 
     # ---- hooks -------------------------------------------------------------------------------
     def _care_observe(self, batch: dict[str, Any]) -> None:
@@ -79,7 +81,14 @@ class CarePolicyMixin:
     def select_action(self, batch: dict[str, Any], *args, **kwargs) -> Tensor:
         care = self.config.care
         if not care.enabled:
-            return super().select_action(batch, *args, **kwargs)
+            # Vanilla LeRobot, untouched; only the step and the time of each chunk inference are noted.
+            inferring = self._vanilla_will_infer()
+            t0 = time.perf_counter()
+            action = super().select_action(batch, *args, **kwargs)
+            if inferring:
+                self._vanilla_log.append((self._vanilla_step, time.perf_counter() - t0))
+            self._vanilla_step += 1
+            return action
         if args or kwargs:
             raise TypeError("CARE's select_action takes only the observation batch")
         self.eval()
@@ -124,6 +133,27 @@ class CarePolicyMixin:
         buf.start(idx, chunk, lengths)
         return buf
 
+    # ---- which envs consume their observation at the coming select_action call -----------------
+    def _vanilla_will_infer(self) -> bool:
+        """Whether LeRobot's own select_action will infer a chunk at its next call (shared queue)."""
+        if getattr(self.config, "temporal_ensemble_coeff", None) is not None:
+            return True  # ACT with temporal ensembling infers at every step
+        queue = getattr(self, "_action_queue", None)
+        if queue is None:
+            queue = getattr(self, "_queues", {}).get("action")
+        return queue is None or len(queue) == 0
+
+    def care_will_infer(self, batch_size: int) -> Tensor:
+        """Bool (B,): env i's observation at the next ``select_action`` feeds a chunk inference."""
+        if not self.config.care.enabled:
+            return torch.full((batch_size,), self._vanilla_will_infer(), dtype=torch.bool)
+        buf = self._care_buffer
+        mask = torch.ones(batch_size, dtype=torch.bool)
+        if buf is not None:
+            mask[:] = False
+            mask[buf.due().cpu()] = True
+        return mask
+
     # ---- telemetry ---------------------------------------------------------------------------
     @property
     def care_telemetry(self) -> list[InferenceRecord]:
@@ -143,6 +173,8 @@ class CarePolicyMixin:
         ``episode_lengths[i]`` is the number of steps env ``i`` actually ran (LeRobot keeps stepping
         finished envs until the whole batch is done; those extra inferences are not counted).
         """
+        if not self.config.care.enabled:
+            return _vanilla_summaries(self._vanilla_log, episode_lengths, self.config.n_action_steps)
         per_env: list[list[InferenceRecord]] = [[] for _ in episode_lengths]
         for rec in self.care_telemetry:
             if rec.env < len(per_env) and rec.step < episode_lengths[rec.env]:
@@ -156,12 +188,32 @@ class CarePolicyMixin:
                     "mean_execution_length": _mean([r.length for r in recs]),
                     "mean_policy_time_s": _mean([r.policy_time_s for r in recs]),
                     "execution_lengths": [r.length for r in recs],
+                    "inference_steps": [r.step for r in recs],
                 }
             )
         return summaries
 
     def care_telemetry_dicts(self) -> list[dict]:
         return [asdict(r) for r in self.care_telemetry]
+
+
+def _vanilla_summaries(log: list[tuple[int, float]], episode_lengths: list[int], n_action_steps: int) -> list[dict]:
+    """Vanilla's queue is shared, so every env infers at the same steps and executes n_action_steps."""
+    out = []
+    for n_steps in episode_lengths:
+        recs = [(step, dt) for step, dt in log if step < n_steps]
+        lengths = [n_action_steps] * len(recs)
+        out.append(
+            {
+                "n_steps": int(n_steps),
+                "n_inferences": len(recs),
+                "mean_execution_length": _mean(lengths),
+                "mean_policy_time_s": _mean([dt for _, dt in recs]),
+                "execution_lengths": lengths,
+                "inference_steps": [step for step, _ in recs],
+            }
+        )
+    return out
 
 
 def _mean(xs: list[float]) -> float | None:

@@ -1,0 +1,63 @@
+"""``lerobot-care-eval``: the stock lerobot-eval loop plus one ``--perturbation.*`` block.
+
+The stock ``lerobot-eval`` parser rejects unknown top-level flags, so this thin entry point extends
+its config with ``perturbation: PerturbationConfig`` and then runs LeRobot's own ``eval_main``
+unchanged; the corruption is injected between the env preprocessor and the policy preprocessor by
+``lerobot_care.eval_hooks``. Example::
+
+    lerobot-care-eval --policy.path=<ckpt> --env.type=metaworld --env.task=metaworld-push-v3 \\
+        --policy.care.tau=1.5 --perturbation.type=data_loss --perturbation.step=30 --perturbation.duration=1
+"""
+
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import parser
+from lerobot.configs.eval import EvalPipelineConfig
+
+from lerobot_care.eval_hooks import PerturbationPlan, perturbing
+from lerobot_care.evaluation.envs import check_perturbation_fits_env, state_bounds_for
+from lerobot_care.perturbations import get
+from lerobot_care.perturbations.schedule import PerturbationConfig
+
+
+@dataclass
+class CareEvalPipelineConfig(EvalPipelineConfig):
+    perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.perturbation.enabled:
+            check_perturbation_fits_env(get(self.perturbation.type), self.env)
+
+
+def plan_for(cfg: CareEvalPipelineConfig) -> PerturbationPlan | None:
+    p = cfg.perturbation
+    if not p.enabled:
+        return None
+    return PerturbationPlan(
+        get(p.type), p.step, duration=p.duration, bounds=state_bounds_for(cfg.env), seed=p.seed
+    )
+
+
+@parser.wrap()
+def care_eval_main(cfg: CareEvalPipelineConfig) -> None:
+    from lerobot.scripts import lerobot_eval
+
+    with perturbing(plan_for(cfg)):
+        # eval_main is wrapped by parser.wrap, which only accepts an EvalPipelineConfig of that exact
+        # type; call the function it wraps with our (subclass) config instead.
+        lerobot_eval.eval_main.__wrapped__(cfg)
+
+
+def main() -> None:
+    from lerobot.utils.import_utils import register_third_party_plugins
+    from lerobot.utils.utils import init_logging
+
+    init_logging()
+    register_third_party_plugins()
+    care_eval_main()
+
+
+if __name__ == "__main__":
+    main()
