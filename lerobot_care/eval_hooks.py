@@ -59,6 +59,11 @@ def perturbing(plan: PerturbationPlan | None):
         _state.plan = previous
 
 
+def last_corruptor() -> ObservationCorruptor | None:
+    """The corruptor of the most recent rollout in this thread (None if it ran clean)."""
+    return getattr(_state, "last_corruptor", None)
+
+
 class PerturbedEnvProcessor:
     """Env preprocessor followed by the corruptor, which asks the policy which envs infer next."""
 

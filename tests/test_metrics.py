@@ -67,8 +67,9 @@ def test_bottom_k_counts_ceil_of_ten_percent_at_least_one():
     rates11 = [0.9] * 9 + [0.2, 0.4]
     assert M.bottom_k_sr(rates11) == pytest.approx(0.3)  # ceil(1.1) = 2
     assert M.bottom_k_sr([0.7, 0.5, 0.6]) == pytest.approx(0.5)  # < 10 steps: still one
-    # 0.3 * 10 == 3.0000000000000004 in floats: must be 3 rates, not 4.
-    assert M.bottom_k_sr([0.0, 0.0, 0.3, 0.6] + [1.0] * 6, fraction=0.3) == pytest.approx(0.1)
+    # 0.28 * 25 == 7.000000000000001 in floats: must be 7 rates, not 8.
+    assert M.bottom_k_sr([0.0] * 7 + [0.8] + [1.0] * 17, fraction=0.28) == pytest.approx(0.0)
+    assert M.bottom_k_sr([0.4, 0.2], fraction=1e-12) == pytest.approx(0.2)  # never zero rates
 
 
 def test_bottom_k_with_ties_and_bad_input():
@@ -120,6 +121,11 @@ def test_bottom10_is_per_task_then_averaged_over_tasks():
     assert row["halfwidth"] == pytest.approx(1.959964 * row["stderr"], rel=1e-5)
 
 
+def test_bottom10_mean_over_three_tasks():
+    rows = grid_table() + cell("C", 0, 10, 10, task_id=2)  # C: one step at SR 1.0
+    assert M.bottom10_sr(rows, n_boot=20).iloc[0]["value"] == pytest.approx((0.4 + 0.1 + 1.0) / 3)
+
+
 def test_bottom10_groups_by_model_method_suite_perturbation():
     rows = grid_table() + grid_table(method="care", perturbation="blackout")
     rows += cell("A", 0, 2, 10, method="care")  # care / data_loss: a single cell at SR 0.2
@@ -160,9 +166,12 @@ def test_clean_sr_with_wilson_interval():
 
 def test_robustness_drop_is_clean_minus_bottom10():
     rows = grid_table() + clean_cell("A", 9, 10) + clean_cell("B", 7, 10, task_id=1)
-    out = M.robustness_drop(rows, n_boot=200)
-    assert out.iloc[0]["value"] == pytest.approx(0.8 - 0.25)
-    assert out.iloc[0]["ci_low"] <= 0.55 <= out.iloc[0]["ci_high"]
+    out = M.robustness_drop(rows, n_boot=3000).iloc[0]
+    assert out["value"] == pytest.approx(0.8 - 0.25)
+    assert out["ci_low"] <= 0.55 <= out["ci_high"]
+    # Clean and perturbed noise add: var(drop) = var(clean SR) + var(Bottom10%-SR).
+    b10_se = M.bottom10_sr(rows, n_boot=3000).iloc[0]["stderr"]
+    assert out["stderr"] == pytest.approx(math.sqrt(b10_se**2 + 0.8 * 0.2 / 20), rel=0.1)
 
 
 def test_duplicate_keys_are_refused():

@@ -7,7 +7,7 @@ import pytest
 
 from lerobot_care.evaluation.records import append_jsonl
 from lerobot_care.evaluation.report import main, render_report
-from test_metrics import K_A, K_B, cell, clean_cell, rec
+from test_metrics import K_A, K_B, cell, clean_cell
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -78,7 +78,8 @@ def test_table2_rows_model_by_method(rendered):
     _, md, _ = rendered
     t2 = section(md, "### Table 2")
     assert row(t2, "| Model |") == "| Model | Method | Clean | data_loss |"
-    assert re.fullmatch(r"\| pi0 \| vanilla \| 80\.0 \[58\.4, 91\.9\] \| 25\.0 ± \d+\.\d \|", row(t2, "| pi0 | vanilla |"))
+    vanilla = row(t2, "| pi0 | vanilla |")
+    assert re.fullmatch(r"\| pi0 \| vanilla \| 80\.0 \[58\.4, 91\.9\] \| 25\.0 ± \d+\.\d \|", vanilla)
     assert re.fullmatch(r"\| pi0 \| care \| 70\.0 \[48\.1, 85\.5\] \| 50\.0 ± \d+\.\d \|", row(t2, "| pi0 | care |"))
     order = [ln.split("|")[2].strip() for ln in t2.splitlines() if ln.startswith("| pi0 |")]
     assert order == ["vanilla", "fixed_h1", "fixed_h5", "care"]

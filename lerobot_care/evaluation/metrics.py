@@ -187,8 +187,8 @@ def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 def _bottom_k_count(n: int, fraction: float) -> int:
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"fraction must be in (0, 1], got {fraction!r}")
-    # The epsilon keeps float noise from adding a step: 0.3 * 10 == 3.0000000000000004.
-    return max(1, math.ceil(fraction * n))
+    # The epsilon keeps float noise from adding a step: 0.28 * 25 == 7.000000000000001.
+    return max(1, math.ceil(fraction * n - 1e-9))
 
 
 def bottom_k_sr(rates: Sequence[float], fraction: float = 0.10) -> float:

@@ -169,7 +169,8 @@ def _sr_vs_h_figure(clean: pd.DataFrame, b10: pd.DataFrame, models: Sequence[str
         v = frame["value"].to_numpy() * 100
         lo = np.clip(v - frame["ci_low"].to_numpy() * 100, 0, None)
         hi = np.clip(frame["ci_high"].to_numpy() * 100 - v, 0, None)
-        ax.errorbar(frame["H"], v, yerr=[np.nan_to_num(lo), np.nan_to_num(hi)], marker="o", capsize=3, label=label, **kw)
+        yerr = [np.nan_to_num(lo), np.nan_to_num(hi)]
+        ax.errorbar(frame["H"], v, yerr=yerr, marker="o", capsize=3, label=label, **kw)
 
     for ax, model in zip(axes.flat, models):
         plot(ax, clean[clean["model"] == model], "clean SR", color="black")
@@ -345,7 +346,8 @@ def render_report(
                 pert_row = sel[sel["condition"] == "perturbed"]
                 rows.append([m, me, p, _cell(sel, 1.0, 2, condition="clean"), _cell(sel, 1.0, 2, condition="perturbed"),
                              int(pert_row["n_calls"].iloc[0]) if len(pert_row) else 0])
-        lines += _table(["Model", "Method", "Perturbation", "Clean calls", "Perturbed calls", "n perturbed calls"], rows)
+        header = ["Model", "Method", "Perturbation", "Clean calls", "Perturbed calls", "n perturbed calls"]
+        lines += _table(header, rows)
 
         # Cost.
         lines += ["", "### Cost — clean episodes (↓)", ""]

@@ -1,0 +1,2 @@
+# lerobot-care-sweep --config_path=configs/eval/libero_goal_pi0_fast.yaml --policy_path=<pi0_fast LIBERO checkpoint>
+include: [suites/libero_goal.yaml, models/pi0_fast_libero.yaml]

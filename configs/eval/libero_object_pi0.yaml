@@ -1,0 +1,2 @@
+# lerobot-care-sweep --config_path=configs/eval/libero_object_pi0.yaml --policy_path=<pi0 LIBERO checkpoint>
+include: [suites/libero_object.yaml, models/pi0_libero.yaml]

@@ -1,0 +1,2 @@
+# lerobot-care-sweep --config_path=configs/eval/libero_spatial_pi05.yaml --policy_path=<pi05 LIBERO checkpoint>
+include: [suites/libero_spatial.yaml, models/pi05_libero.yaml]

@@ -1,0 +1,216 @@
+"""``lerobot-care-sweep``: runs a whole protocol with LeRobot's own rollout loop, resumably.
+
+For each method, task, perturbation and intervention step it runs ``episodes_per_step`` episodes
+(plus ``clean_episodes`` per task and method) and appends one ``EpisodeRecord`` per episode to
+``<output_dir>/rows.jsonl`` as soon as its batch finishes. A killed and restarted sweep skips every
+episode whose key is already in the table, so no row is lost or duplicated.
+
+Batches: the envs of one batch share a perturbation but each has its own armed step, so one batched
+rollout covers several intervention steps. Episode k of every grid cell uses seed ``seed + k`` and,
+on LIBERO, initial state k: comparisons across methods and steps are paired (and the init-state
+index actually used is read back from the env and logged, not assumed).
+
+    lerobot-care-sweep --config_path=configs/eval/metaworld_mt50.yaml --policy_path=<ckpt> --model=pi05
+"""
+
+import logging
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from lerobot_care.eval_hooks import (
+    PerturbationPlan,
+    annotate_perturbation,
+    episode_lengths,
+    last_corruptor,
+    perturbing,
+)
+from lerobot_care.evaluation.envs import check_perturbation_fits_env, state_bounds_for
+from lerobot_care.evaluation.protocol import SweepConfig, parse_sweep_config
+from lerobot_care.evaluation.records import CLEAN, EpisodeRecord, append_jsonl, completed_keys
+from lerobot_care.perturbations import get
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Episode:
+    perturbation: str  # id or "clean"
+    armed_step: int | None
+    index: int  # episode index within its grid cell
+
+
+def plan_episodes(cfg: SweepConfig, grid: list[int]) -> list[Episode]:
+    eps = [Episode(CLEAN, None, k) for k in range(cfg.clean_episodes)]
+    for p in cfg.perturbations:
+        eps += [Episode(p, t, k) for t in grid for k in range(cfg.episodes_per_step)]
+    return eps
+
+
+def _key(cfg: SweepConfig, method: str, task: str, ep: Episode) -> tuple:
+    return (cfg.model, method, cfg.suite_name, task, ep.perturbation, ep.armed_step, ep.index)
+
+
+def batches(pending: list[Episode], size: int) -> list[list[Episode]]:
+    """Group pending episodes by perturbation (one corruptor per rollout) into batches of <= size."""
+    out = []
+    for p in dict.fromkeys(e.perturbation for e in pending):
+        same = [e for e in pending if e.perturbation == p]
+        out += [same[i : i + size] for i in range(0, len(same), size)]
+    return out
+
+
+def _set_init_states(vec_env, indices: list[int]) -> list[int | None]:
+    """Pin each LIBERO sub-env to initial state ``indices[i]``; returns the indices the env will use."""
+    envs = getattr(vec_env, "envs", None)
+    if envs is None:
+        return [None] * len(indices)
+    used = []
+    for env, k in zip(envs, indices, strict=False):
+        inner = env.unwrapped
+        if hasattr(inner, "init_state_id") and getattr(inner, "_init_states", None) is not None:
+            inner.init_state_id = k
+            used.append(k % len(inner._init_states))
+        else:
+            used.append(None)
+    return used
+
+
+class SweepRunner:
+    def __init__(self, cfg: SweepConfig) -> None:
+        self.cfg = cfg
+        self.rows_path = Path(cfg.output_dir) / "rows.jsonl"
+        self.bounds = state_bounds_for(cfg.env)
+        for p in cfg.perturbations:
+            check_perturbation_fits_env(get(p), cfg.env)
+
+    def _policy(self, method: str):
+        from lerobot.configs.policies import PreTrainedConfig
+        from lerobot.envs.factory import make_env_pre_post_processors
+        from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+        if self.cfg.policy_path is None:
+            raise ValueError("policy_path is not set (--policy_path=<checkpoint dir or Hub id>)")
+        flags = [*self.cfg.methods[method], f"--device={self.cfg.policy_device}"]
+        policy_cfg = PreTrainedConfig.from_pretrained(self.cfg.policy_path, cli_overrides=flags)
+        policy_cfg.pretrained_path = Path(self.cfg.policy_path)
+        policy = make_policy(cfg=policy_cfg, env_cfg=self.cfg.env)
+        policy.eval()
+        pre, post = make_pre_post_processors(
+            policy_cfg,
+            pretrained_path=str(self.cfg.policy_path),
+            preprocessor_overrides={"device_processor": {"device": self.cfg.policy_device}},
+        )
+        env_pre, env_post = make_env_pre_post_processors(env_cfg=self.cfg.env, policy_cfg=policy_cfg)
+        return policy, pre, post, env_pre, env_post
+
+    def run(self, progress: bool = True) -> int:
+        """Runs every pending episode; returns the number of rows written."""
+        from lerobot.envs.factory import make_env
+        from lerobot.envs.utils import close_envs
+
+        cfg = self.cfg
+        done = completed_keys(self.rows_path) if self.rows_path.exists() else set()
+        envs = make_env(cfg.env, n_envs=cfg.batch_size, use_async_envs=False)
+        tasks = [(g, tid, vec) for g, group in envs.items() for tid, vec in group.items()]
+        if cfg.max_tasks is not None:
+            tasks = tasks[: cfg.max_tasks]
+        written = 0
+        try:
+            for method in cfg.methods:
+                stack = None
+                for group, tid, vec_env in tasks:
+                    task = f"{group}/{tid}"
+                    max_steps = int(vec_env.call("_max_episode_steps")[0])
+                    if cfg.max_episode_steps is not None:
+                        max_steps = min(max_steps, cfg.max_episode_steps)
+                        vec_env.call("set_wrapper_attr", "_max_episode_steps", max_steps)
+                    grid = cfg.grid_for(max_steps)
+                    pending = [e for e in plan_episodes(cfg, grid) if _key(cfg, method, task, e) not in done]
+                    if not pending:
+                        continue
+                    stack = stack or self._policy(method)  # built lazily: nothing to do costs nothing
+                    bar = tqdm(total=len(pending), desc=f"{cfg.model}/{method} {task}", disable=not progress)
+                    for batch in batches(pending, cfg.batch_size):
+                        rows = self._run_batch(stack, method, task, group, tid, vec_env, batch, max_steps)
+                        written += append_jsonl(self.rows_path, rows)
+                        bar.update(len(rows))
+                    bar.close()
+        finally:
+            close_envs(envs)
+        return written
+
+    def _run_batch(self, stack, method, task, group, tid, vec_env, batch, max_steps) -> list[EpisodeRecord]:
+        from lerobot.scripts import lerobot_eval
+
+        policy, pre, post, env_pre, env_post = stack
+        cfg, n = self.cfg, vec_env.num_envs
+        # Pad to the batch size with copies of the first episode; their results are dropped.
+        padded = batch + [batch[0]] * (n - len(batch))
+        seeds = [cfg.seed + e.index for e in padded]
+        init_states = _set_init_states(vec_env, [e.index for e in padded])
+        perturbation = padded[0].perturbation
+        plan = None
+        if perturbation != CLEAN:
+            plan = PerturbationPlan(
+                get(perturbation), [e.armed_step for e in padded], duration=cfg.duration,
+                bounds=self.bounds, seed=cfg.seed,
+            )
+        torch.manual_seed(cfg.seed + padded[0].index)
+        start = time.perf_counter()
+        with perturbing(plan):
+            out = lerobot_eval.rollout(
+                env=vec_env, policy=policy, env_preprocessor=env_pre, env_postprocessor=env_post,
+                preprocessor=pre, postprocessor=post, seeds=seeds,
+            )
+        wall = time.perf_counter() - start
+        lengths = episode_lengths(out["done"])
+        summaries = annotate_perturbation(policy.care_episode_summaries(lengths), last_corruptor(), plan)
+        rows = []
+        for i, ep in enumerate(batch):
+            s = summaries[i]
+            success = bool(out["success"][i, : lengths[i]].any())
+            rows.append(
+                EpisodeRecord(
+                    model=cfg.model, method=method, suite=cfg.suite_name, task=task, task_id=int(tid),
+                    perturbation=ep.perturbation, armed_step=ep.armed_step, hit_step=s["hit_step"],
+                    episode_index=ep.index, seed=seeds[i], init_state_index=init_states[i], success=success,
+                    steps=int(lengths[i]), n_inferences=s["n_inferences"], execution_lengths=s["execution_lengths"],
+                    policy_time_s=float((s["mean_policy_time_s"] or 0.0) * s["n_inferences"]),
+                    perturbed_lengths=s["perturbed_lengths"], max_episode_steps=max_steps,
+                    extra={
+                        "group": group,
+                        "inference_steps": s["inference_steps"],
+                        "bounds_source": self.bounds.source_used_for(ep.perturbation)
+                        if ep.perturbation != CLEAN else "unused",
+                        "batch_wall_s": wall,
+                        "batch_size": n,
+                    },
+                )
+            )
+        return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    from lerobot.utils.import_utils import register_third_party_plugins
+    from lerobot.utils.utils import init_logging
+
+    init_logging()
+    register_third_party_plugins()
+    args = list(sys.argv[1:] if argv is None else argv)
+    config_path = None
+    for a in list(args):
+        if a.startswith("--config_path="):
+            config_path = a.split("=", 1)[1]
+            args.remove(a)
+    cfg = parse_sweep_config(config_path, args)
+    n = SweepRunner(cfg).run()
+    print(f"lerobot-care-sweep: wrote {n} rows to {Path(cfg.output_dir) / 'rows.jsonl'}")
+
+
+if __name__ == "__main__":
+    main()
