@@ -144,3 +144,15 @@ def test_cli_reads_rows_and_records_its_command(tmp_path, capsys):
 def test_empty_records_render_a_stub(tmp_path):
     md = render_report([], tmp_path).read_text()
     assert "records: 0 episodes" in md and "No records." in md
+
+
+def test_known_effects_are_stated_for_the_models_they_concern():
+    import pandas as pd
+
+    from lerobot_care.evaluation.report import known_effects
+
+    df = pd.DataFrame({"model": ["pi05", "xvla"], "perturbation": ["state_spike", "blackout"]})
+    text = "\n".join(known_effects(df))
+    assert "256 bins" in text and "ImageNet-normalizes" in text
+    assert known_effects(pd.DataFrame({"model": ["act"], "perturbation": ["blackout"]})) == []
+    assert "256 bins" not in "\n".join(known_effects(pd.DataFrame({"model": ["pi05"], "perturbation": ["blackout"]})))

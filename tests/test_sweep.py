@@ -144,3 +144,25 @@ def test_image_perturbation_on_a_state_only_env_is_an_error():
     with pytest.raises(ValueError, match="'blackout' corrupts \\['image'\\] but env 'metaworld' provides no image"):
         check_perturbation_fits_env(get("blackout"), env)
     check_perturbation_fits_env(get("zero_fill"), env)
+
+
+def test_xvla_image_perturbations_act_on_imagenet_normalized_values():
+    import torch
+
+    from lerobot_care.evaluation.envs import make_perturbation
+    from lerobot_care.perturbations.image import IMAGENET_NORMALIZATION
+
+    try:
+        from tests import tiny_policies as tp
+    except ImportError:  # pragma: no cover
+        import tiny_policies as tp
+    from lerobot_care.registry import care_config_class
+
+    xvla_cfg = tp.make_tiny_config("xvla", care_config_class("xvla"))
+    act_cfg = tp.make_tiny_config("act", care_config_class("act"))
+    mean, std = (torch.tensor(v).view(1, 3, 1, 1) for v in IMAGENET_NORMALIZATION)
+    normalized = {"observation.images.image": (torch.rand(1, 3, 8, 8) - mean) / std}
+    out = make_perturbation("blackout", xvla_cfg)(normalized, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(out["observation.images.image"], ((0 - mean) / std).expand(1, 3, 8, 8))
+    assert make_perturbation("blackout", act_cfg).image_normalization is None
+    assert make_perturbation("zero_fill", xvla_cfg).id == "zero_fill"

@@ -41,20 +41,31 @@ class ChunkBuffer:
         Returns ``(reference, warm)``; ``warm[j]`` is False where row ``idx[j]`` has no previous chunk
         (its reference rows are then meaningless and must be treated as a cold start).
         """
-        offsets = self.lengths[idx].unsqueeze(1) + torch.arange(max_length, device=idx.device)
-        offsets = offsets.clamp_(max=self.chunks.shape[1] - 1)  # only reached by cold rows (length 0)
-        return self.chunks[idx.unsqueeze(1), offsets], self.has_chunk[idx]
+        full = idx.numel() == self.batch_size  # idx is always sorted, so full means arange(B)
+        lengths = self.lengths if full else self.lengths[idx]
+        warm = self.has_chunk if full else self.has_chunk[idx]
+        lo, hi = int(lengths.min()), int(lengths.max())
+        if lo == hi:  # common case (always at B=1): one slice instead of a gather
+            rows = self.chunks if full else self.chunks[idx]
+            return rows[:, lo : lo + max_length], warm
+        offsets = lengths.unsqueeze(1) + torch.arange(max_length, device=idx.device)
+        return self.chunks[idx.unsqueeze(1), offsets], warm
 
     def start(self, idx: Tensor, chunks: Tensor, lengths: Tensor) -> None:
         """Begin executing ``chunks`` (b, K, D) with prefix lengths ``lengths`` (b,) in rows ``idx``."""
-        self.chunks[idx] = chunks.to(self.chunks.dtype)
-        self.lengths[idx] = lengths.to(self.lengths.device)
-        self.start_step[idx] = self.t
-        self.has_chunk[idx] = True
-        self._next_due = int((self.start_step + self.lengths).min())
         if idx.numel() == self.batch_size:
+            self.chunks.copy_(chunks)
+            self.lengths.copy_(lengths)
+            self.start_step.fill_(self.t)
+            self.has_chunk.fill_(True)
             self._common_start = self.t
-        elif self._common_start is not None and self._common_start != self.t:
+        else:
+            self.chunks[idx] = chunks.to(self.chunks.dtype)
+            self.lengths[idx] = lengths.to(self.lengths.device)
+            self.start_step[idx] = self.t
+            self.has_chunk[idx] = True
+        self._next_due = int((self.start_step + self.lengths).min())
+        if idx.numel() < self.batch_size and self._common_start is not None and self._common_start != self.t:
             self._common_start = None
 
     def pop(self) -> Tensor:

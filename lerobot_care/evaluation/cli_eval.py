@@ -16,7 +16,7 @@ from lerobot.configs import parser
 from lerobot.configs.eval import EvalPipelineConfig
 
 from lerobot_care.eval_hooks import PerturbationPlan, perturbing
-from lerobot_care.evaluation.envs import check_perturbation_fits_env, state_bounds_for
+from lerobot_care.evaluation.envs import check_perturbation_fits_env, make_perturbation, state_bounds_for
 from lerobot_care.perturbations import get
 from lerobot_care.perturbations.schedule import PerturbationConfig
 
@@ -36,7 +36,8 @@ def plan_for(cfg: CareEvalPipelineConfig) -> PerturbationPlan | None:
     if not p.enabled:
         return None
     return PerturbationPlan(
-        get(p.type), p.step, duration=p.duration, bounds=state_bounds_for(cfg.env), seed=p.seed
+        make_perturbation(p.type, cfg.policy), p.step, duration=p.duration, bounds=state_bounds_for(cfg.env),
+        seed=p.seed,
     )
 
 

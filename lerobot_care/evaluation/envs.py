@@ -35,3 +35,26 @@ def check_perturbation_fits_env(perturbation, env_cfg) -> None:
             f"perturbation {perturbation.id!r} corrupts {sorted(perturbation.modalities)} but env "
             f"{env_cfg.type!r} provides no {sorted(missing)[0]} observation"
         )
+
+
+def image_normalization_for(policy_cfg):
+    """X-VLA's env preprocessor ImageNet-normalizes images *before* the policy preprocessor (LeRobot's
+    make_env_pre_post_processors picks it for any XVLAConfig), so image perturbations must
+    un-normalize, corrupt in [0, 1] and re-normalize. Every other policy sees [0, 1] floats."""
+    from lerobot.policies.xvla.configuration_xvla import XVLAConfig
+
+    from lerobot_care.perturbations.image import IMAGENET_NORMALIZATION
+
+    return IMAGENET_NORMALIZATION if isinstance(policy_cfg, XVLAConfig) else None
+
+
+def make_perturbation(perturbation_id: str, policy_cfg=None):
+    """The transform for ``perturbation_id``, set up for the value range the policy's env processor
+    delivers."""
+    from lerobot_care.perturbations import get
+
+    probe = get(perturbation_id)
+    norm = image_normalization_for(policy_cfg) if policy_cfg is not None else None
+    if norm is not None and "image" in probe.modalities:
+        return get(perturbation_id, image_normalization=norm)
+    return probe

@@ -213,6 +213,31 @@ def _json_frame(frame: pd.DataFrame) -> list[dict]:
     return json.loads(frame.to_json(orient="records"))
 
 
+_STATE_AS_TOKENS = ("pi05", "pi0_fast")
+_STATE_PERTURBATIONS = ("zero_fill", "state_spike", "random_state", "data_loss")
+_IMAGE_PERTURBATIONS = ("blackout", "overexposure", "motion_blur", "packet_loss", "data_loss")
+
+
+def known_effects(df) -> list[str]:
+    """Two effects that change what a perturbation means for some models; stated, not hidden."""
+    models = {str(m).lower() for m in df["model"].unique()}
+    perts = set(df["perturbation"].unique())
+    notes = []
+    if any(any(m.startswith(t) for t in _STATE_AS_TOKENS) for m in models) and perts & set(_STATE_PERTURBATIONS):
+        notes.append(
+            "- **pi0.5 and pi0-FAST see the state only as text tokens**: they bin the normalized state "
+            "into 256 bins, so state perturbations beyond the normalization bounds saturate at the edge "
+            "bins (a spike to 10x the bound reads the same as one to the bound)."
+        )
+    if any(m.startswith("xvla") for m in models) and perts & set(_IMAGE_PERTURBATIONS):
+        notes.append(
+            "- **X-VLA's env preprocessor ImageNet-normalizes images** before the policy preprocessor; "
+            "image perturbations are applied after un-normalizing to [0, 1] and re-normalized "
+            "(lerobot_care.evaluation.envs.image_normalization_for)."
+        )
+    return ["## Known effects", "", *notes, ""] if notes else []
+
+
 def render_report(
     records: Iterable[EpisodeRecord],
     out_dir: str | Path,
@@ -265,6 +290,7 @@ def render_report(
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         return path
 
+    lines += known_effects(df)
     lines += ["## Metrics", ""]
     lines += _table(
         ["name", "direction", "aggregation", "description"],

@@ -29,7 +29,7 @@ from lerobot_care.eval_hooks import (
     last_corruptor,
     perturbing,
 )
-from lerobot_care.evaluation.envs import check_perturbation_fits_env, state_bounds_for
+from lerobot_care.evaluation.envs import check_perturbation_fits_env, make_perturbation, state_bounds_for
 from lerobot_care.evaluation.protocol import SweepConfig, parse_sweep_config
 from lerobot_care.evaluation.records import CLEAN, EpisodeRecord, append_jsonl, completed_keys
 from lerobot_care.perturbations import get
@@ -106,7 +106,7 @@ class SweepRunner:
             preprocessor_overrides={"device_processor": {"device": self.cfg.policy_device}},
         )
         env_pre, env_post = make_env_pre_post_processors(env_cfg=self.cfg.env, policy_cfg=policy_cfg)
-        return policy, pre, post, env_pre, env_post
+        return policy, pre, post, env_pre, env_post, policy_cfg
 
     def run(self, progress: bool = True) -> int:
         """Runs every pending episode; returns the number of rows written."""
@@ -147,7 +147,7 @@ class SweepRunner:
     def _run_batch(self, stack, method, task, group, tid, vec_env, batch, max_steps) -> list[EpisodeRecord]:
         from lerobot.scripts import lerobot_eval
 
-        policy, pre, post, env_pre, env_post = stack
+        policy, pre, post, env_pre, env_post, policy_cfg = stack
         cfg, n = self.cfg, vec_env.num_envs
         # Pad to the batch size with copies of the first episode; their results are dropped.
         padded = batch + [batch[0]] * (n - len(batch))
@@ -157,7 +157,7 @@ class SweepRunner:
         plan = None
         if perturbation != CLEAN:
             plan = PerturbationPlan(
-                get(perturbation), [e.armed_step for e in padded], duration=cfg.duration,
+                make_perturbation(perturbation, policy_cfg), [e.armed_step for e in padded], duration=cfg.duration,
                 bounds=self.bounds, seed=cfg.seed,
             )
         torch.manual_seed(cfg.seed + padded[0].index)
