@@ -64,20 +64,37 @@ def batches(pending: list[Episode], size: int) -> list[list[Episode]]:
     return out
 
 
+def _libero_envs(vec_env) -> list:
+    envs = [e.unwrapped for e in getattr(vec_env, "envs", [])]
+    return [e if hasattr(e, "init_state_id") and getattr(e, "_init_states", None) is not None else None for e in envs]
+
+
 def _set_init_states(vec_env, indices: list[int]) -> list[int | None]:
-    """Pin each LIBERO sub-env to initial state ``indices[i]``; returns the indices the env will use."""
-    envs = getattr(vec_env, "envs", None)
-    if envs is None:
-        return [None] * len(indices)
+    """Pin each LIBERO sub-env to initial state ``indices[i]`` (LeRobot's own sequence depends on when
+    earlier episodes ended); returns the state index each env's next reset applies."""
+    envs = _libero_envs(vec_env) or [None] * len(indices)
     used = []
-    for env, k in zip(envs, indices, strict=False):
-        inner = env.unwrapped
-        if hasattr(inner, "init_state_id") and getattr(inner, "_init_states", None) is not None:
-            inner.init_state_id = k
-            used.append(k % len(inner._init_states))
-        else:
+    for inner, k in zip(envs, indices, strict=False):
+        if inner is None:
             used.append(None)
+            continue
+        inner.init_state_id = k
+        used.append(k % len(inner._init_states))
     return used
+
+
+def _check_init_states(vec_env, indices: list[int]) -> None:
+    """Read back that each env's first reset of the rollout consumed the pinned index (the counter
+    advances by the env's stride per reset), so pairing is checked rather than assumed."""
+    for inner, k in zip(_libero_envs(vec_env), indices, strict=False):
+        if inner is None:
+            continue
+        advanced = inner.init_state_id - k
+        if advanced <= 0 or advanced % inner._reset_stride:
+            raise RuntimeError(
+                f"LIBERO init-state pairing broken: pinned {k}, counter now {inner.init_state_id} "
+                f"(stride {inner._reset_stride})"
+            )
 
 
 class SweepRunner:
@@ -168,6 +185,7 @@ class SweepRunner:
                 preprocessor=pre, postprocessor=post, seeds=seeds,
             )
         wall = time.perf_counter() - start
+        _check_init_states(vec_env, [e.index for e in padded])
         lengths = episode_lengths(out["done"])
         summaries = annotate_perturbation(policy.care_episode_summaries(lengths), last_corruptor(), plan)
         rows = []
