@@ -96,3 +96,13 @@ def test_duration_corrupts_every_inference_in_the_window_under_care():
     policy = _make("act", care=CareConfig(tau=0.05, max_length=6))  # tau tiny -> H = 1: infers every step
     corr, consumed = _drive(policy, [4, 4, 4], duration=3, n_steps=20)
     assert sorted(consumed) == [(s, e) for s in (4, 5, 6) for e in range(3)]
+
+
+def test_packet_loss_copies_from_the_previous_clean_frame_of_the_same_env():
+    corr = ObservationCorruptor(get("packet_loss", n_blocks=0), [1, None], duration=1)
+    frames = [torch.full((2, 3, 32, 200), v) for v in (0.25, 0.75)]
+    corr({"observation.images.image": frames[0]}, torch.tensor([True, True]))
+    out = corr({"observation.images.image": frames[1]}, torch.tensor([True, True]))["observation.images.image"]
+    changed = out[0] != 0.75
+    assert changed.any() and torch.all(out[0][changed] == 0.25)  # stale regions come from step 0
+    assert torch.all(out[1] == 0.75)  # env 1 is not armed

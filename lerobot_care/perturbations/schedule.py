@@ -108,6 +108,8 @@ class ObservationCorruptor:
         return out
 
     def _remember_clean(self, obs: dict, fire: list[bool]) -> None:
+        if self.perturbation.id != "packet_loss":  # the only transform that reads the last clean frame
+            return
         images = {k: v for k, v in obs.items() if k.startswith("observation.image") and isinstance(v, Tensor)}
         if self._clean is None:
             self._clean = {k: v.clone() for k, v in images.items()}
