@@ -119,3 +119,29 @@ def test_presets_parse_through_the_stock_eval_parser(preset, tmp_path, monkeypat
     main()
     assert seen["cfg"].policy.care == CareConfig(tau=expected_tau, gamma=0.9)
     assert str(seen["cfg"].policy.pretrained_path) == str(ckpt)
+
+
+def _parse_eval(argv, monkeypatch):
+    seen = {}
+
+    @parser.wrap()
+    def main(cfg: EvalPipelineConfig):
+        seen["cfg"] = cfg
+
+    monkeypatch.setattr(sys, "argv", ["lerobot-eval", *argv])
+    monkeypatch.setattr(parser, "_config_path_args", {})
+    monkeypatch.setattr(parser, "_config_yaml_overrides", {})
+    main()
+    return seen["cfg"]
+
+
+def test_policy_type_path_parses_care_and_lists_valid_flags(monkeypatch, capsys):
+    cfg = _parse_eval(["--policy.type=act", "--env.type=metaworld", "--policy.care.tau=1.0"], monkeypatch)
+    assert type(cfg.policy).__name__ == "CareACTConfig" and cfg.policy.care == CareConfig(tau=1.0)
+    assert _parse_eval(["--policy.type=act", "--env.type=metaworld"], monkeypatch).policy.care.enabled is False
+    with pytest.raises(SystemExit):
+        _parse_eval(["--policy.type=act", "--env.type=metaworld", "--policy.care.tua=1.0"], monkeypatch)
+    err = capsys.readouterr().err
+    assert "unrecognized arguments: --policy.care.tua=1.0" in err
+    for name in CareConfig.field_names():
+        assert f"--policy.care.{name}" in err

@@ -107,6 +107,10 @@ def test_libero_sweep_logs_init_states(tmp_path):
     _check_rows(rows)
     assert {r.init_state_index for r in rows} == {0}  # episode 0 of every cell: paired initial state
     assert {r.extra["bounds_source"] for r in rows if r.perturbation != "clean"} == {"unused"}
+    from lerobot_care.evaluation.report import render_report
+
+    report = render_report(rows, tmp_path / "rep").read_text()
+    assert "## smoke" in report and "Table 3" in report
 
 
 def test_protocol_files_parse_and_bad_input_is_named(tmp_path):
