@@ -25,7 +25,8 @@ from lerobot_care.perturbations.bounds import StateBounds
 from lerobot_care.perturbations.registry import Perturbation
 from lerobot_care.perturbations.schedule import ObservationCorruptor
 
-_state = threading.local()
+_state = threading.local()  # per thread: the episode sink of run_one and the last rollout's corruptor
+_PLAN: "PerturbationPlan | None" = None  # process-wide: lerobot-eval may run tasks in worker threads
 _INSTALLED = False
 
 
@@ -51,12 +52,12 @@ class PerturbationPlan:
 @contextlib.contextmanager
 def perturbing(plan: PerturbationPlan | None):
     """Corrupt observations in every lerobot-eval rollout inside the block (None: clean)."""
-    previous = getattr(_state, "plan", None)
-    _state.plan = plan
+    global _PLAN
+    previous, _PLAN = _PLAN, plan
     try:
         yield
     finally:
-        _state.plan = previous
+        _PLAN = previous
 
 
 def last_corruptor() -> ObservationCorruptor | None:
@@ -81,7 +82,7 @@ def _care_enabled(policy) -> bool:
     care = getattr(getattr(policy, "config", None), "care", None)
     if care is None or not hasattr(policy, "care_episode_summaries"):
         return False
-    return bool(care.enabled or getattr(_state, "plan", None) is not None)
+    return bool(care.enabled or _PLAN is not None)
 
 
 def annotate_perturbation(summaries: list[dict], corruptor: ObservationCorruptor | None, plan) -> list[dict]:
@@ -156,7 +157,7 @@ def install() -> None:
         if cap is not None:
             limit = min(cap, env.call("_max_episode_steps")[0])
             env.call("set_wrapper_attr", "_max_episode_steps", limit)
-        plan = getattr(_state, "plan", None)
+        plan = _PLAN
         corruptor = None
         if plan is not None:
             corruptor = plan.corruptor(env.num_envs)

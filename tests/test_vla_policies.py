@@ -93,3 +93,24 @@ def test_care_off_is_vanilla_and_care_on_runs_with_telemetry(policy_type):
                 assert rec.length == h.item() and rec.curve == pytest.approx(curve[0].tolist(), abs=1e-6)
             for t in range(rec.step, min(rec.step + rec.length, STEPS)):
                 torch.testing.assert_close(actions[t, env], chunk[t - rec.step])
+
+
+@pytest.mark.parametrize("policy_type", ["pi0", "pi05", "pi0_fast", "smolvla", "xvla"])
+def test_unmodified_vanilla_checkpoint_loads_as_care_policy(policy_type, tmp_path):
+    """A checkpoint written by the vanilla LeRobot class (no care sidecar) goes through the same calls
+    as `lerobot-eval --policy.path=... --policy.care.tau=1.0`: PreTrainedConfig.from_pretrained with the
+    CLI overrides, then get_policy_class(type).from_pretrained(path, config=cfg)."""
+    from lerobot.configs.policies import PreTrainedConfig
+
+    vanilla, pre, _ = tp.make_tiny_policy(policy_type, seed=3)
+    vanilla.save_pretrained(tmp_path)
+    assert not (tmp_path / "care_config.json").exists()
+    cfg = PreTrainedConfig.from_pretrained(tmp_path, cli_overrides=["--care.tau=1.0"])
+    assert type(cfg) is care_config_class(policy_type) and cfg.care == CareConfig(tau=1.0)
+    with tp.tiny_construction_env(policy_type, cfg):
+        policy = get_policy_class(policy_type).from_pretrained(tmp_path, config=cfg)
+    assert type(policy).__name__.startswith("Care")
+    for (name, a), b in zip(vanilla.state_dict().items(), policy.state_dict().values(), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=name)
+    actions = _run(policy, pre, _batches(vanilla.config, 3))
+    assert torch.isfinite(actions).all() and policy.care_telemetry[0].cold_start

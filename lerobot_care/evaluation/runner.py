@@ -137,26 +137,28 @@ class SweepRunner:
         if cfg.max_tasks is not None:
             tasks = tasks[: cfg.max_tasks]
         written = 0
+        stacks: dict[str, tuple] = {}  # one policy per method, built on first use, kept across tasks
         try:
-            for method in cfg.methods:
-                stack = None
-                for group, tid, vec_env in tasks:
-                    task = f"{group}/{tid}"
-                    max_steps = int(vec_env.call("_max_episode_steps")[0])
-                    if cfg.max_episode_steps is not None:
-                        max_steps = min(max_steps, cfg.max_episode_steps)
-                        vec_env.call("set_wrapper_attr", "_max_episode_steps", max_steps)
-                    grid = cfg.grid_for(max_steps)
+            for group, tid, vec_env in tasks:
+                task = f"{group}/{tid}"
+                max_steps = int(vec_env.call("_max_episode_steps")[0])
+                if cfg.max_episode_steps is not None:
+                    max_steps = min(max_steps, cfg.max_episode_steps)
+                    vec_env.call("set_wrapper_attr", "_max_episode_steps", max_steps)
+                grid = cfg.grid_for(max_steps)
+                for method in cfg.methods:
                     pending = [e for e in plan_episodes(cfg, grid) if _key(cfg, method, task, e) not in done]
                     if not pending:
                         continue
-                    stack = stack or self._policy(method)  # built lazily: nothing to do costs nothing
+                    if method not in stacks:
+                        stacks[method] = self._policy(method)
                     bar = tqdm(total=len(pending), desc=f"{cfg.model}/{method} {task}", disable=not progress)
                     for batch in batches(pending, cfg.batch_size):
-                        rows = self._run_batch(stack, method, task, group, tid, vec_env, batch, max_steps)
+                        rows = self._run_batch(stacks[method], method, task, group, tid, vec_env, batch, max_steps)
                         written += append_jsonl(self.rows_path, rows)
                         bar.update(len(rows))
                     bar.close()
+                vec_env.close()  # one task's simulators at a time
         finally:
             close_envs(envs)
         return written
