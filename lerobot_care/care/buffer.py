@@ -25,10 +25,6 @@ class ChunkBuffer:
         self._next_due = 0  # no row is due before this step (cheap test on the hot path)
         self._common_start: int | None = None  # set when every row's chunk began at the same step
 
-    def cursor(self) -> Tensor:
-        """How many actions of its current chunk each env has executed."""
-        return self.t - self.start_step
-
     def due(self) -> Tensor:
         """Indices of envs that have executed their whole prefix (or never had a chunk)."""
         if self.t < self._next_due:

@@ -7,7 +7,7 @@ wrapped LeRobot class untouched, so the policy is vanilla LeRobot action for act
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -193,8 +193,6 @@ class CarePolicyMixin:
             )
         return summaries
 
-    def care_telemetry_dicts(self) -> list[dict]:
-        return [asdict(r) for r in self.care_telemetry]
 
 
 def _vanilla_summaries(log: list[tuple[int, float]], episode_lengths: list[int], n_action_steps: int) -> list[dict]:
