@@ -33,7 +33,7 @@ import torch
 from torch import Tensor
 
 from lerobot_care.perturbations.bounds import StateBounds
-from lerobot_care.perturbations.state import require_generator
+from lerobot_care.perturbations.base import Transform
 
 IMAGE_PREFIX = "observation.image"  # matches observation.image and observation.images.<cam>
 # lerobot/utils/constants.py IMAGENET_STATS, as X-VLA's env preprocessor applies it.
@@ -183,7 +183,7 @@ def _map_images(perturbation_id: str, obs: dict, fn) -> dict:
 
 
 @dataclass(frozen=True)
-class Blackout:
+class Blackout(Transform):
     """Every image value becomes 0 (black), in the display range (Appendix, "Blackout")."""
 
     id: ClassVar[str] = "blackout"
@@ -193,15 +193,7 @@ class Blackout:
     def __post_init__(self) -> None:
         object.__setattr__(self, "image_normalization", _check_normalization(self.image_normalization))
 
-    def __call__(
-        self,
-        obs: dict,
-        *,
-        generator: torch.Generator,
-        bounds: StateBounds | None = None,
-        clean: dict | None = None,
-    ) -> dict:
-        require_generator(self.id, generator)
+    def _apply(self, obs: dict, generator: torch.Generator, bounds: StateBounds | None, clean: dict | None) -> dict:
         norm = self.image_normalization
 
         def black(key: str, x: Tensor) -> Tensor:
@@ -217,7 +209,7 @@ PAPER_ALPHA = 0.90  # Appendix, "Overexposure"
 
 
 @dataclass(frozen=True)
-class Overexposure:
+class Overexposure(Transform):
     """x' = (1 - alpha) x + alpha x_max, clipped to [0, x_max] and cast back (Appendix, "Overexposure")."""
 
     id: ClassVar[str] = "overexposure"
@@ -231,15 +223,7 @@ class Overexposure:
             raise ValueError(f"overexposure alpha must be a number in [0, 1], got {self.alpha!r}")
         object.__setattr__(self, "image_normalization", _check_normalization(self.image_normalization))
 
-    def __call__(
-        self,
-        obs: dict,
-        *,
-        generator: torch.Generator,
-        bounds: StateBounds | None = None,
-        clean: dict | None = None,
-    ) -> dict:
-        require_generator(self.id, generator)
+    def _apply(self, obs: dict, generator: torch.Generator, bounds: StateBounds | None, clean: dict | None) -> dict:
         norm, a = self.image_normalization, float(self.alpha)
 
         def expose(key: str, x: Tensor) -> Tensor:
@@ -288,7 +272,7 @@ def sample_angles(generator: torch.Generator, n: int, max_angle: float = PAPER_M
 
 
 @dataclass(frozen=True)
-class MotionBlur:
+class MotionBlur(Transform):
     """Line-kernel blur at a random angle per image, on the 8-bit image (Appendix, "Motion blur").
 
     Each image is converted to 8 bits (float: round(255 x)), filtered with ``cv2.filter2D`` and
@@ -312,15 +296,7 @@ class MotionBlur:
             raise ValueError(f"motion_blur max_angle must be a finite number >= 0 (degrees), got {m!r}")
         object.__setattr__(self, "image_normalization", _check_normalization(self.image_normalization))
 
-    def __call__(
-        self,
-        obs: dict,
-        *,
-        generator: torch.Generator,
-        bounds: StateBounds | None = None,
-        clean: dict | None = None,
-    ) -> dict:
-        require_generator(self.id, generator)
+    def _apply(self, obs: dict, generator: torch.Generator, bounds: StateBounds | None, clean: dict | None) -> dict:
         norm = self.image_normalization
 
         def blur(key: str, x: Tensor) -> Tensor:
@@ -424,7 +400,7 @@ def _check_count(name: str, value, minimum: int) -> None:
 
 
 @dataclass(frozen=True)
-class PacketLoss:
+class PacketLoss(Transform):
     """Stale rectangles from the last clean frame, then local block artifacts (Appendix, "Packet loss").
 
     ``clean`` is the most recent clean observation of the same env rows (same keys and shapes): the
@@ -452,15 +428,7 @@ class PacketLoss:
         object.__setattr__(self, "rect_width", _check_range("rect_width", self.rect_width))
         object.__setattr__(self, "image_normalization", _check_normalization(self.image_normalization))
 
-    def __call__(
-        self,
-        obs: dict,
-        *,
-        generator: torch.Generator,
-        bounds: StateBounds | None = None,
-        clean: dict | None = None,
-    ) -> dict:
-        require_generator(self.id, generator)
+    def _apply(self, obs: dict, generator: torch.Generator, bounds: StateBounds | None, clean: dict | None) -> dict:
         if clean is not None and not isinstance(clean, dict):
             raise ValueError(
                 f"{self.id!r}: clean must be the last clean observation dict or None, got {clean!r}"

@@ -3,35 +3,23 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import ClassVar, Protocol, runtime_checkable
+from typing import ClassVar
 
 import torch
 
+from lerobot_care.perturbations.base import Transform
 from lerobot_care.perturbations.bounds import StateBounds
 from lerobot_care.perturbations.image import Blackout, MotionBlur, Normalization, Overexposure, PacketLoss
 from lerobot_care.perturbations.image import _check_normalization, image_keys
-from lerobot_care.perturbations.state import RandomState, StateSpike, ZeroFill, require_generator, state_of
+from lerobot_care.perturbations.state import RandomState, StateSpike, ZeroFill, state_of
 
 
-@runtime_checkable
-class Perturbation(Protocol):
-    """A one-step observation corruption: pure, seeded only by ``generator``, returning a new dict."""
-
-    id: str
-    modalities: frozenset[str]  # subset of {"image", "state"}
-
-    def __call__(
-        self,
-        obs: dict,
-        *,
-        generator: torch.Generator,
-        bounds: StateBounds | None = None,
-        clean: dict | None = None,
-    ) -> dict: ...
+# A one-step observation corruption: pure, seeded only by ``generator``, returning a new dict.
+Perturbation = Transform
 
 
 @dataclass(frozen=True)
-class DataLoss:
+class DataLoss(Transform):
     """Blackout and zero_fill at once: every image and state value becomes 0 (Appendix, "Data loss")."""
 
     id: ClassVar[str] = "data_loss"
@@ -41,15 +29,7 @@ class DataLoss:
     def __post_init__(self) -> None:
         object.__setattr__(self, "image_normalization", _check_normalization(self.image_normalization))
 
-    def __call__(
-        self,
-        obs: dict,
-        *,
-        generator: torch.Generator,
-        bounds: StateBounds | None = None,
-        clean: dict | None = None,
-    ) -> dict:
-        require_generator(self.id, generator)
+    def _apply(self, obs: dict, generator: torch.Generator, bounds: StateBounds | None, clean: dict | None) -> dict:
         # Check both modalities up front, so the error names data_loss rather than a part of it.
         image_keys(self.id, obs)
         state_of(self.id, obs)

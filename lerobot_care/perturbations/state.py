@@ -13,18 +13,10 @@ from typing import ClassVar
 import torch
 from torch import Tensor
 
+from lerobot_care.perturbations.base import Transform
 from lerobot_care.perturbations.bounds import StateBounds
 
 STATE_KEY = "observation.state"  # lerobot.utils.constants.OBS_STATE
-
-
-def require_generator(perturbation_id: str, generator: object) -> torch.Generator:
-    """Every transform takes its randomness from an explicit generator; refuse anything else."""
-    if not isinstance(generator, torch.Generator):
-        raise ValueError(
-            f"{perturbation_id!r} needs generator=torch.Generator (explicit seeding), got {generator!r}"
-        )
-    return generator
 
 
 def state_of(perturbation_id: str, obs: dict) -> Tensor:
@@ -60,27 +52,19 @@ def resolve_bounds(perturbation_id: str, bounds: StateBounds | None, dim: int) -
 
 
 @dataclass(frozen=True)
-class ZeroFill:
+class ZeroFill(Transform):
     """Every state component becomes 0 (Appendix, "Zero fill")."""
 
     id: ClassVar[str] = "zero_fill"
     modalities: ClassVar[frozenset[str]] = frozenset({"state"})
 
-    def __call__(
-        self,
-        obs: dict,
-        *,
-        generator: torch.Generator,
-        bounds: StateBounds | None = None,
-        clean: dict | None = None,
-    ) -> dict:
-        require_generator(self.id, generator)
+    def _apply(self, obs: dict, generator: torch.Generator, bounds: StateBounds | None, clean: dict | None) -> dict:
         state = state_of(self.id, obs)
         return {**obs, STATE_KEY: torch.zeros_like(state)}
 
 
 @dataclass(frozen=True)
-class StateSpike:
+class StateSpike(Transform):
     """The first three components (end-effector position) become their upper bounds (Appendix, "State spike").
 
     Non-finite bounds (or ``bounds=None``) fall back to 1.0; ``StateBounds.source_used_for`` says which.
@@ -89,15 +73,7 @@ class StateSpike:
     id: ClassVar[str] = "state_spike"
     modalities: ClassVar[frozenset[str]] = frozenset({"state"})
 
-    def __call__(
-        self,
-        obs: dict,
-        *,
-        generator: torch.Generator,
-        bounds: StateBounds | None = None,
-        clean: dict | None = None,
-    ) -> dict:
-        require_generator(self.id, generator)
+    def _apply(self, obs: dict, generator: torch.Generator, bounds: StateBounds | None, clean: dict | None) -> dict:
         state = state_of(self.id, obs)
         values = resolve_bounds(self.id, bounds, state.shape[-1]).spike_values()
         out = state.clone()
@@ -106,7 +82,7 @@ class StateSpike:
 
 
 @dataclass(frozen=True)
-class RandomState:
+class RandomState(Transform):
     """Component j becomes s * m, s uniform on {-1, +1}, m ~ U[b_j, 2 b_j] (Appendix, "Random state").
 
     b_j = |high_j|; non-finite bounds fall back to (1, 1, 1, pi, pi, pi, 1, 1) for an 8-dim state and
@@ -117,15 +93,7 @@ class RandomState:
     id: ClassVar[str] = "random_state"
     modalities: ClassVar[frozenset[str]] = frozenset({"state"})
 
-    def __call__(
-        self,
-        obs: dict,
-        *,
-        generator: torch.Generator,
-        bounds: StateBounds | None = None,
-        clean: dict | None = None,
-    ) -> dict:
-        require_generator(self.id, generator)
+    def _apply(self, obs: dict, generator: torch.Generator, bounds: StateBounds | None, clean: dict | None) -> dict:
         state = state_of(self.id, obs)
         b = resolve_bounds(self.id, bounds, state.shape[-1]).abs_bounds().to(generator.device)
         u = torch.rand(state.shape, generator=generator, dtype=torch.float64, device=generator.device)
