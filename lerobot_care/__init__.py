@@ -10,8 +10,10 @@ __all__ = ["CareConfig", "PAPER_TAU", "select_execution_length", "install"]
 def install() -> None:
     """Register CARE with LeRobot (policy types and lerobot-eval telemetry). Runs on import."""
     from lerobot_care import eval_hooks, registry
+    from lerobot_care.envs import metaworld
 
     registry.install()
+    metaworld.install()
     eval_hooks.install()
 
 

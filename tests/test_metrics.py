@@ -294,7 +294,7 @@ def test_truncated_last_line_is_ignored_then_repaired_on_append(tmp_path):
     assert [r.episode_index for r in read_jsonl(path)] == [0, 1]
     append_jsonl(path, [rec("A", "data_loss", 0, 7)])
     lines = path.read_bytes().split(b"\n")
-    assert lines[-1] == b"" and all(json.loads(x)["schema_version"] == 1 for x in lines[:-1])
+    assert lines[-1] == b"" and all(json.loads(x)["schema_version"] == SCHEMA_VERSION for x in lines[:-1])
     assert [r.episode_index for r in read_jsonl(path)] == [0, 1, 7]
 
 

@@ -111,7 +111,7 @@ def test_figures_exist_and_are_linked(rendered):
 def test_summary_json_matches_tables(rendered):
     out, _, n = rendered
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["n_records"] == n and summary["schema_version"] == 1
+    assert summary["n_records"] == n and summary["schema_version"] == 2
     b10 = {r["method"]: r["value"] for r in summary["scopes"]["libero_goal"]["bottom10_sr"]}
     assert b10["vanilla"] == pytest.approx(0.25) and b10["care"] == pytest.approx(0.5)
 

@@ -7,7 +7,7 @@ each perturbed episode corrupts the observation at exactly one inference step, t
 every intervention step of the grid is a separate set of rollouts (10 episodes per model, task,
 perturbation and step in the paper). Clean episodes carry ``perturbation == "clean"``.
 
-Fields (schema version 1)
+Fields (schema version 2)
 -------------------------
 model              policy name, e.g. "pi05", "smolvla".
 method             execution rule, e.g. "vanilla", "care", "aac", "fixed_h5" (fixed H = 5),
@@ -34,7 +34,15 @@ perturbed_lengths  H chosen at the corrupted inference call(s); a sub-multiset o
                    are all remaining lengths of the episode (``execution_lengths`` minus
                    ``perturbed_lengths``) plus every length of clean episodes. Empty when not hit.
 max_episode_steps  the env's step limit for this episode (optional; used to normalise timing).
-extra              free-form JSON-serialisable dict (telemetry, config hashes, ...).
+fingerprint        hex digest of everything that determines the row besides its key: the resolved
+                   protocol, the method's resolved policy config, the checkpoint's content hash,
+                   the env's render options and the lerobot / lerobot_care versions. The
+                   components behind each digest are kept in ``<output_dir>/fingerprints.json``
+                   (see ``lerobot_care.evaluation.fingerprint``). "" for rows built by hand.
+planned_grid       the intervention grid the row's (model, method, task) was planned with, and
+episodes_per_step  the episodes planned per grid cell: the report derives coverage from these
+                   (cells done / cells planned). None for rows built by hand.
+extra              free-form JSON-serialisable dict (telemetry, ...).
 
 ``KEY_FIELDS`` identify an episode: a grid runner skips keys already present (resume), and
 ``metrics`` refuses duplicated keys so that no episode is counted twice.
@@ -52,7 +60,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 CLEAN = "clean"
 KEY_FIELDS = ("model", "method", "suite", "task", "perturbation", "armed_step", "episode_index")
 
@@ -79,6 +87,9 @@ class EpisodeRecord:
     policy_time_s: float
     perturbed_lengths: list[int] = field(default_factory=list)
     max_episode_steps: int | None = None
+    fingerprint: str = ""
+    planned_grid: list[int] | None = None
+    episodes_per_step: int | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
