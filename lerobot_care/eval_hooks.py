@@ -38,15 +38,21 @@ class PerturbationPlan:
     armed_steps: list[int | None] | int  # one armed step per env, or one for all envs
     duration: int = 1
     bounds: StateBounds | None = None
-    seed: int = 0
+    seed: int = 0  # env i's generator is seeded seed + i, unless ``seeds`` is given
+    seeds: list[int] | None = None  # one generator seed per env (the sweep derives them from episode keys)
 
     def corruptor(self, num_envs: int) -> ObservationCorruptor:
         steps = self.armed_steps if isinstance(self.armed_steps, list) else [self.armed_steps] * num_envs
         if len(steps) != num_envs:
             raise ValueError(f"{len(steps)} armed steps for a batch of {num_envs} envs")
-        return ObservationCorruptor(
+        corruptor = ObservationCorruptor(
             self.perturbation, steps, duration=self.duration, bounds=self.bounds, seed=self.seed
         )
+        if self.seeds is not None:
+            if len(self.seeds) != num_envs:
+                raise ValueError(f"{len(self.seeds)} generator seeds for a batch of {num_envs} envs")
+            corruptor.generators = [torch.Generator().manual_seed(int(s)) for s in self.seeds]
+        return corruptor
 
 
 @contextlib.contextmanager

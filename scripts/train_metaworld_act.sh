@@ -18,7 +18,7 @@ ARGS=(
   --policy.dim_model=256 --policy.n_heads=8 --policy.dim_feedforward=1024
   --policy.n_encoder_layers=2 --policy.n_decoder_layers=1 --policy.use_vae=false
   --policy.vision_backbone=resnet18 --policy.pretrained_backbone_weights=null
-  --policy.use_amp="${USE_AMP:-true}"
+  --policy.use_amp="${USE_AMP:-true}" --policy.optimizer_lr="${LR:-1e-4}" --policy.optimizer_lr_backbone="${LR:-1e-4}"
   --batch_size="${BATCH:-8}" --steps="$STEPS" --save_freq="${SAVE_FREQ:-500}" --log_freq=100
   --num_workers="${WORKERS:-1}" --wandb.enable=false --seed=1
   --output_dir="$OUT" --job_name="act_$TASK"

@@ -279,3 +279,23 @@ def deduplicate(records: Iterable[EpisodeRecord]) -> tuple[list[EpisodeRecord], 
         by_key.pop(r.key, None)
         by_key[r.key] = r
     return list(by_key.values()), n - len(by_key)
+
+
+def write_parquet(jsonl_path: str | Path) -> Path:
+    """Write ``rows.parquet`` next to a rows file (atomic replace), for ``pd.read_parquet``.
+
+    The JSONL stays the crash-safe source of truth; the Parquet copy is rewritten from it after a
+    sweep writes rows. Nested fields (lists, ``extra``) are stored as JSON strings."""
+    import pandas as pd
+
+    jsonl_path = Path(jsonl_path)
+    rows = [r.to_dict() for r in read_jsonl(jsonl_path)]
+    frame = pd.DataFrame(rows)
+    for name in ("execution_lengths", "perturbed_lengths", "planned_grid", "extra"):
+        if name in frame:
+            frame[name] = frame[name].map(lambda v: json.dumps(v, sort_keys=True))
+    out = jsonl_path.with_suffix(".parquet")
+    tmp = out.with_suffix(".parquet.tmp")
+    frame.to_parquet(tmp, index=False)
+    os.replace(tmp, out)
+    return out

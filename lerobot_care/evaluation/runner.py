@@ -13,12 +13,15 @@ index actually used is read back from the env and logged, not assumed).
     lerobot-care-sweep --config_path=configs/eval/metaworld_mt50.yaml --policy_path=<ckpt> --model=pi05
 """
 
+import hashlib
+import json
 import logging
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import draccus
 import torch
 from tqdm import tqdm
 
@@ -31,7 +34,15 @@ from lerobot_care.eval_hooks import (
 )
 from lerobot_care.evaluation.envs import check_perturbation_fits_env, make_perturbation, state_bounds_for
 from lerobot_care.evaluation.protocol import SweepConfig, parse_sweep_config
-from lerobot_care.evaluation.records import CLEAN, EpisodeRecord, append_jsonl, completed_keys
+from lerobot_care.evaluation.fingerprint import (
+    NOT_IN_FINGERPRINT,
+    check_rows_match,
+    checkpoint_identity,
+    digest,
+    save_fingerprint,
+    versions,
+)
+from lerobot_care.evaluation.records import CLEAN, EpisodeRecord, append_jsonl, read_jsonl, write_parquet
 from lerobot_care.perturbations import get
 
 logger = logging.getLogger(__name__)
@@ -55,11 +66,21 @@ def _key(cfg: SweepConfig, method: str, task: str, ep: Episode) -> tuple:
     return (cfg.model, method, cfg.suite_name, task, ep.perturbation, ep.armed_step, ep.index)
 
 
-def batches(pending: list[Episode], size: int) -> list[list[Episode]]:
-    """Group pending episodes by perturbation (one corruptor per rollout) into batches of <= size."""
+def key_seed(*parts) -> int:
+    """A 31-bit seed derived from an episode's key: the same episode gets the same draws whatever
+    its batch, its slot in the batch, or the order in which a resumed sweep reaches it."""
+    blob = json.dumps([str(p) for p in parts]).encode()
+    return int.from_bytes(hashlib.sha256(blob).digest()[:4], "big") & 0x7FFFFFFF
+
+
+def batches(episodes: list[Episode], size: int) -> list[list[Episode]]:
+    """Group the *planned* episodes by perturbation (one corruptor per rollout) into batches of <= size.
+
+    Batches are formed over the whole plan, not over what is pending, so a resumed sweep re-forms
+    exactly the batches of an uninterrupted one (rows are appended a whole batch at a time)."""
     out = []
-    for p in dict.fromkeys(e.perturbation for e in pending):
-        same = [e for e in pending if e.perturbation == p]
+    for p in dict.fromkeys(e.perturbation for e in episodes):
+        same = [e for e in episodes if e.perturbation == p]
         out += [same[i : i + size] for i in range(0, len(same), size)]
     return out
 
@@ -97,6 +118,30 @@ def _check_init_states(vec_env, indices: list[int]) -> None:
             )
 
 
+class LazyRender:
+    """Env postprocessor wrapper: after the policy acted, tells each sub-env whether to render the
+    observation of the coming step. Only envs whose next ``select_action`` call infers a chunk
+    render (``care_will_infer``); the others reuse their previous frame, which no policy reads."""
+
+    def __init__(self, inner, policy, sub_envs: list) -> None:
+        self.inner, self.policy, self.sub_envs = inner, policy, sub_envs
+
+    def __call__(self, transition):
+        out = self.inner(transition)
+        will = self.policy.care_will_infer(len(self.sub_envs)).tolist()
+        for env, infers in zip(self.sub_envs, will, strict=True):
+            env.render_next = bool(infers)
+        return out
+
+
+def lazy_render_envs(vec_env) -> list | None:
+    """The sub-envs of ``vec_env`` if all of them support the per-step render switch, else None."""
+    subs = [e.unwrapped for e in getattr(vec_env, "envs", [])]
+    if subs and all(hasattr(e, "render_next") for e in subs):
+        return subs
+    return None
+
+
 class SweepRunner:
     def __init__(self, cfg: SweepConfig) -> None:
         self.cfg = cfg
@@ -104,17 +149,30 @@ class SweepRunner:
         self.bounds = state_bounds_for(cfg.env)
         for p in cfg.perturbations:
             check_perturbation_fits_env(get(p), cfg.env)
+        self._checkpoint_id = None
 
-    def _policy(self, method: str):
+    def _grid(self, max_steps: int, method: str) -> list[int]:
+        try:
+            return self.cfg.grid_for(max_steps, method)
+        except TypeError:  # protocol without method-aware grids
+            return self.cfg.grid_for(max_steps)
+
+    def policy_config(self, method: str):
+        """The method's resolved policy config (checkpoint config + sidecar + the method's flags)."""
         from lerobot.configs.policies import PreTrainedConfig
-        from lerobot.envs.factory import make_env_pre_post_processors
-        from lerobot.policies.factory import make_policy, make_pre_post_processors
 
         if self.cfg.policy_path is None:
             raise ValueError("policy_path is not set (--policy_path=<checkpoint dir or Hub id>)")
         flags = [*self.cfg.methods[method], f"--device={self.cfg.policy_device}"]
         policy_cfg = PreTrainedConfig.from_pretrained(self.cfg.policy_path, cli_overrides=flags)
         policy_cfg.pretrained_path = Path(self.cfg.policy_path)
+        check_render_matches_policy(self.cfg.env, policy_cfg)
+        return policy_cfg
+
+    def _policy(self, policy_cfg):
+        from lerobot.envs.factory import make_env_pre_post_processors
+        from lerobot.policies.factory import make_policy, make_pre_post_processors
+
         policy = make_policy(cfg=policy_cfg, env_cfg=self.cfg.env)
         policy.eval()
         pre, post = make_pre_post_processors(
@@ -125,48 +183,89 @@ class SweepRunner:
         env_pre, env_post = make_env_pre_post_processors(env_cfg=self.cfg.env, policy_cfg=policy_cfg)
         return policy, pre, post, env_pre, env_post, policy_cfg
 
+    def fingerprint_components(self, method: str, policy_cfg) -> dict:
+        from lerobot.configs.policies import PreTrainedConfig
+
+        protocol = draccus.encode(self.cfg)
+        for name in NOT_IN_FINGERPRINT:
+            protocol.pop(name, None)
+        resolved = draccus.encode(policy_cfg, PreTrainedConfig)
+        resolved.pop("pretrained_path", None)  # the checkpoint's identity is hashed below
+        if self._checkpoint_id is None:
+            self._checkpoint_id = checkpoint_identity(self.cfg.policy_path)
+        return {
+            "protocol": protocol,
+            "method": {"name": method, "flags": list(self.cfg.methods[method]), "policy_config": resolved},
+            "checkpoint": self._checkpoint_id,
+            "env_render": getattr(self.cfg.env, "render_options", None),
+            "versions": versions(),
+        }
+
     def run(self, progress: bool = True) -> int:
         """Runs every pending episode; returns the number of rows written."""
         from lerobot.envs.factory import make_env
         from lerobot.envs.utils import close_envs
+        from lerobot.utils.utils import inside_slurm
 
         cfg = self.cfg
-        done = completed_keys(self.rows_path) if self.rows_path.exists() else set()
+        existing = read_jsonl(self.rows_path) if self.rows_path.exists() else []
+        done = {r.key for r in existing}
+        # Fingerprint every method first: rows of a changed protocol are never resumed into.
+        configs, fps = {}, {}
+        for method in cfg.methods:
+            configs[method] = self.policy_config(method)
+            comps = self.fingerprint_components(method, configs[method])
+            fps[method] = digest(comps)
+            check_rows_match(existing, method, cfg.model, fps[method], comps, cfg.output_dir)
+            save_fingerprint(cfg.output_dir, fps[method], comps)
         envs = make_env(cfg.env, n_envs=cfg.batch_size, use_async_envs=False)
         tasks = [(g, tid, vec) for g, group in envs.items() for tid, vec in group.items()]
         if cfg.max_tasks is not None:
             tasks = tasks[: cfg.max_tasks]
+        plans = []  # (group, tid, vec_env, task, max_steps, method, grid, episodes)
+        for group, tid, vec_env in tasks:
+            max_steps = int(vec_env.call("_max_episode_steps")[0])
+            if cfg.max_episode_steps is not None:
+                max_steps = min(max_steps, cfg.max_episode_steps)
+            for method in cfg.methods:
+                grid = self._grid(max_steps, method)
+                plans.append((group, tid, vec_env, f"{group}/{tid}", max_steps, method, grid, plan_episodes(cfg, grid)))
+        total = sum(len(p[-1]) for p in plans)
+        found = sum(_key(cfg, p[5], p[3], e) in done for p in plans for e in p[-1])
+        bar = tqdm(
+            total=total, initial=found, desc=f"lerobot-care-sweep {cfg.model}", unit="ep",
+            disable=not progress or inside_slurm(), dynamic_ncols=True,
+        )
+        if progress and found:
+            logger.info("resuming: %d of %d planned episodes found in %s", found, total, self.rows_path)
         written = 0
         stacks: dict[str, tuple] = {}  # one policy per method, built on first use, kept across tasks
         try:
-            for group, tid, vec_env in tasks:
-                task = f"{group}/{tid}"
-                max_steps = int(vec_env.call("_max_episode_steps")[0])
-                if cfg.max_episode_steps is not None:
-                    max_steps = min(max_steps, cfg.max_episode_steps)
-                    vec_env.call("set_wrapper_attr", "_max_episode_steps", max_steps)
-                grid = cfg.grid_for(max_steps)
-                for method in cfg.methods:
-                    pending = [e for e in plan_episodes(cfg, grid) if _key(cfg, method, task, e) not in done]
-                    if not pending:
-                        continue
-                    if method not in stacks:
-                        stacks[method] = self._policy(method)
-                    bar = tqdm(total=len(pending), desc=f"{cfg.model}/{method} {task}", disable=not progress)
-                    for batch in batches(pending, cfg.batch_size):
-                        rows = self._run_batch(stacks[method], method, task, group, tid, vec_env, batch, max_steps)
-                        written += append_jsonl(self.rows_path, rows)
-                        bar.update(len(rows))
-                    bar.close()
-                vec_env.close()  # one task's simulators at a time
+            for j, (group, tid, vec_env, task, max_steps, method, grid, episodes) in enumerate(plans):
+                vec_env.call("set_wrapper_attr", "_max_episode_steps", max_steps)
+                todo = [b for b in batches(episodes, cfg.batch_size) if any(_key(cfg, method, task, e) not in done for e in b)]
+                if todo and method not in stacks:
+                    stacks[method] = (*self._policy(configs[method]), fps[method])
+                bar.set_postfix_str(f"{method} {task}")
+                for batch in todo:
+                    rows = self._run_batch(stacks[method], method, task, group, tid, vec_env, batch, max_steps, grid)
+                    rows = [r for r in rows if r.key not in done]
+                    written += append_jsonl(self.rows_path, rows)
+                    done.update(r.key for r in rows)
+                    bar.update(len(rows))
+                if j + 1 == len(plans) or plans[j + 1][2] is not vec_env:
+                    vec_env.close()  # one task's simulators at a time
         finally:
+            bar.close()
             close_envs(envs)
+        if written:
+            write_parquet(self.rows_path)
         return written
 
-    def _run_batch(self, stack, method, task, group, tid, vec_env, batch, max_steps) -> list[EpisodeRecord]:
+    def _run_batch(self, stack, method, task, group, tid, vec_env, batch, max_steps, grid) -> list[EpisodeRecord]:
         from lerobot.scripts import lerobot_eval
 
-        policy, pre, post, env_pre, env_post, policy_cfg = stack
+        policy, pre, post, env_pre, env_post, policy_cfg, fp = stack
         cfg, n = self.cfg, vec_env.num_envs
         # Pad to the batch size with copies of the first episode; their results are dropped.
         padded = batch + [batch[0]] * (n - len(batch))
@@ -178,8 +277,16 @@ class SweepRunner:
             plan = PerturbationPlan(
                 make_perturbation(perturbation, policy_cfg), [e.armed_step for e in padded], duration=cfg.duration,
                 bounds=self.bounds, seed=cfg.seed,
+                seeds=[key_seed(cfg.seed, task, e.perturbation, e.armed_step, e.index) for e in padded],
             )
-        torch.manual_seed(cfg.seed + padded[0].index)
+        # Policy noise (Diffusion, flow matching) comes from the global RNG, drawn for the whole batch:
+        # it is keyed by the batch's first episode, so a resumed sweep redraws it exactly.
+        first = padded[0]
+        torch.manual_seed(key_seed(cfg.seed, "policy", task, first.perturbation, first.armed_step, first.index))
+        subs = lazy_render_envs(vec_env) if cfg.lazy_render else None
+        if subs is not None:
+            env_post = LazyRender(env_post, policy, subs)
+            renders_before = sum(e.n_renders for e in subs)
         start = time.perf_counter()
         with perturbing(plan):
             out = lerobot_eval.rollout(
@@ -190,6 +297,9 @@ class SweepRunner:
         _check_init_states(vec_env, [e.index for e in padded])
         lengths = episode_lengths(out["done"])
         summaries = annotate_perturbation(policy.care_episode_summaries(lengths), last_corruptor(), plan)
+        extra_batch = {"batch_wall_s": wall, "batch_size": n, "lazy_render": subs is not None}
+        if subs is not None:
+            extra_batch["batch_renders"] = sum(e.n_renders for e in subs) - renders_before
         rows = []
         for i, ep in enumerate(batch):
             s = summaries[i]
@@ -202,17 +312,30 @@ class SweepRunner:
                     steps=int(lengths[i]), n_inferences=s["n_inferences"], execution_lengths=s["execution_lengths"],
                     policy_time_s=float((s["mean_policy_time_s"] or 0.0) * s["n_inferences"]),
                     perturbed_lengths=s["perturbed_lengths"], max_episode_steps=max_steps,
+                    fingerprint=fp, planned_grid=list(grid), episodes_per_step=cfg.episodes_per_step,
                     extra={
                         "group": group,
                         "inference_steps": s["inference_steps"],
                         "bounds_source": self.bounds.source_used_for(ep.perturbation)
                         if ep.perturbation != CLEAN else "unused",
-                        "batch_wall_s": wall,
-                        "batch_size": n,
+                        **extra_batch,
                     },
                 )
             )
         return rows
+
+
+def check_render_matches_policy(env_cfg, policy_cfg) -> None:
+    """A Meta-World resolution must match the image shape the checkpoint was trained on."""
+    size = getattr(env_cfg, "image_size", None)
+    if size is None:
+        return
+    for key, ft in (policy_cfg.input_features or {}).items():
+        if ft.type.name == "VISUAL" and tuple(ft.shape[-2:]) != (size, size):
+            raise ValueError(
+                f"env.image_size={size} renders {size}x{size} images, but the checkpoint's input feature "
+                f"{key!r} has shape {tuple(ft.shape)}; set --env.image_size={ft.shape[-1]}"
+            )
 
 
 def main(argv: list[str] | None = None) -> None:
