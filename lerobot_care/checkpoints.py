@@ -39,6 +39,25 @@ TINY_ACT = dict(
     pretrained_backbone_weights=None,
 )
 
+# A stochastic policy for tests: LeRobot's Diffusion at its smallest practical size (DDPM sampling
+# draws its noise from the global torch RNG).
+TINY_DIFFUSION = dict(
+    n_obs_steps=2,
+    horizon=16,
+    n_action_steps=8,
+    vision_backbone="resnet18",
+    pretrained_backbone_weights=None,
+    crop_shape=None,
+    use_group_norm=True,
+    spatial_softmax_num_keypoints=4,
+    down_dims=(16, 32),
+    kernel_size=3,
+    n_groups=4,
+    diffusion_step_embed_dim=16,
+    num_train_timesteps=100,
+    num_inference_steps=3,
+)
+
 
 def synthetic_stats(features: dict[str, PolicyFeature], action: dict[str, PolicyFeature], seed: int = 0):
     g = torch.Generator().manual_seed(seed)

@@ -188,3 +188,35 @@ def test_numpy_and_torch_paths_agree(pair, tau, gamma):
     torch.testing.assert_close(cn, ct, rtol=1e-5, atol=1e-5)
     near = (ct - tau).abs().min(dim=-1).values < 1e-4
     assert torch.equal(ln[~near], lt[~near])
+
+
+# ---- both arithmetic paths, ties included (GPU users take the torch path) -------------------------
+@pytest.mark.parametrize("path", ["_rule_numpy", "_rule_torch"])
+def test_equality_at_tau_is_accepted_on_both_paths(path):
+    import lerobot_care.care.selection as sel
+
+    a = _chunk([[1.0], [1.0], [1.0], [1.0]])
+    lengths, curve = getattr(sel, path)(a, torch.zeros_like(a), 1.5, 0.5, 4, 0.0)
+    assert curve[0].tolist() == pytest.approx([1.0, 1.5, 1.75, 1.875])
+    assert lengths.tolist() == [2]
+    lengths, _ = getattr(sel, path)(a, torch.zeros_like(a), 1.0, 0.5, 4, 0.0)  # tie at R_1
+    assert lengths.tolist() == [1]
+    lengths, _ = getattr(sel, path)(a, torch.zeros_like(a), 1.875, 0.5, 4, 0.0)  # tie at R_Hmax
+    assert lengths.tolist() == [4]
+
+
+@settings(max_examples=150, deadline=None)
+@given(chunk_pairs(), st.floats(0.05, 1.0), st.integers(0, 5), st.sampled_from(["_rule_numpy", "_rule_torch"]))
+def test_each_path_applies_the_rule_to_its_own_curve_even_at_ties(pair, gamma, tie_at, path):
+    """τ is set exactly to one of the path's own R_h values, so ties are hit on purpose."""
+    import lerobot_care.care.selection as sel
+
+    a, ref, h_max = pair
+    _, probe = getattr(sel, path)(a, ref, 1.0, gamma, h_max, 1e-6)
+    tau = float(probe[0, min(tie_at, h_max - 1)])
+    if not math.isfinite(tau) or tau <= 0:
+        return
+    lengths, curve = getattr(sel, path)(a, ref, tau, gamma, h_max, 1e-6)
+    for row in range(a.shape[0]):
+        ok = [h for h in range(1, h_max + 1) if curve[row, h - 1] <= tau]
+        assert lengths[row].item() == (max(ok) if ok else 1)

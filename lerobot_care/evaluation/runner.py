@@ -85,6 +85,11 @@ def batches(episodes: list[Episode], size: int) -> list[list[Episode]]:
     return out
 
 
+def pending_batches(episodes: list[Episode], size: int, is_done) -> list[list[Episode]]:
+    """The planned batches that still hold an episode not done (``is_done(episode) -> bool``)."""
+    return [b for b in batches(episodes, size) if not all(is_done(e) for e in b)]
+
+
 def _libero_envs(vec_env) -> list:
     envs = [e.unwrapped for e in getattr(vec_env, "envs", [])]
     return [e if hasattr(e, "init_state_id") and getattr(e, "_init_states", None) is not None else None for e in envs]
@@ -243,7 +248,7 @@ class SweepRunner:
         try:
             for j, (group, tid, vec_env, task, max_steps, method, grid, episodes) in enumerate(plans):
                 vec_env.call("set_wrapper_attr", "_max_episode_steps", max_steps)
-                todo = [b for b in batches(episodes, cfg.batch_size) if any(_key(cfg, method, task, e) not in done for e in b)]
+                todo = pending_batches(episodes, cfg.batch_size, lambda e: _key(cfg, method, task, e) in done)
                 if todo and method not in stacks:
                     stacks[method] = (*self._policy(configs[method]), fps[method])
                 bar.set_postfix_str(f"{method} {task}")

@@ -7,11 +7,13 @@ Each env of a vectorized batch has its own t, so one batched rollout covers many
 """
 
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 import torch
 from torch import Tensor
 
+from lerobot_care.care.config import ConfigError
 from lerobot_care.perturbations.bounds import StateBounds
 from lerobot_care.perturbations.registry import Perturbation, available, get
 
@@ -25,13 +27,40 @@ class PerturbationConfig:
     duration: int = 1  # d: corrupt inference calls during [s, s + d)
     seed: int = 0  # seeds the perturbation's generator (per env: seed + env index)
 
+    MINIMA: ClassVar[dict[str, int]] = {"step": 0, "duration": 1, "seed": 0}  # the integer fields
+
     def __post_init__(self) -> None:
         if self.type is not None and self.type not in available():
-            raise ValueError(f"perturbation.type={self.type!r} is unknown; valid: {', '.join(available())}")
-        if isinstance(self.step, bool) or not isinstance(self.step, int) or self.step < 0:
-            raise ValueError(f"perturbation.step must be an integer >= 0, got {self.step!r}")
-        if isinstance(self.duration, bool) or not isinstance(self.duration, int) or self.duration < 1:
-            raise ValueError(f"perturbation.duration must be an integer >= 1, got {self.duration!r}")
+            raise ConfigError(f"perturbation.type={self.type!r} is unknown; valid: {', '.join(available())}")
+        for name, low in self.MINIMA.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ConfigError(f"perturbation.{name} must be an integer >= {low}, got {value!r}")
+
+    @classmethod
+    def check_cli_args(cls, args: list[str], prefix: str = "--perturbation.") -> None:
+        """Refuse, before the CLI's parser sees them, ``--perturbation.*`` flags naming no field or
+        holding a non-integer where an integer belongs, with the same messages as ``__post_init__``
+        (the parser would print its usage, or a draccus message without the rule)."""
+        valid = [f.name for f in fields(cls)]
+        for i, arg in enumerate(args):
+            if not arg.startswith(prefix):
+                continue
+            name, eq, value = arg[len(prefix):].partition("=")
+            if not eq:  # "--perturbation.step 5"
+                value = args[i + 1] if i + 1 < len(args) else ""
+            if name not in valid:
+                raise ConfigError(
+                    f"unknown option {prefix}{name} (in {arg!r}); valid options: "
+                    + ", ".join(prefix + v for v in valid)
+                )
+            if name in cls.MINIMA:
+                try:
+                    int(value)
+                except ValueError:
+                    raise ConfigError(
+                        f"perturbation.{name} must be an integer >= {cls.MINIMA[name]}, got {value!r}"
+                    ) from None
 
     @property
     def enabled(self) -> bool:
@@ -62,8 +91,8 @@ class EnvSchedule:
 class ObservationCorruptor:
     """Applies one perturbation to the rows of a batched observation that the schedule selects.
 
-    It keeps, per env, the most recent clean observation (``packet_loss`` copies stale regions from
-    it) and a generator seeded ``seed + env`` so that each env's corruption does not depend on its
+    It keeps, per env, the most recent clean images when the perturbation's class sets ``needs_clean``
+    (``packet_loss`` copies stale regions from them), and a generator seeded ``seed + env`` so that each env's corruption does not depend on its
     batch mates. ``step`` counts calls since construction: build one per rollout.
     """
 
@@ -103,18 +132,21 @@ class ObservationCorruptor:
                     if out[key] is obs[key]:
                         out[key] = obs[key].clone()
                     out[key][i : i + 1] = bad[key]
-        self._remember_clean(obs, fire)
+        self._remember_clean(obs, fire, will_infer)
         self.step += 1
         return out
 
-    def _remember_clean(self, obs: dict, fire: list[bool]) -> None:
-        if self.perturbation.id != "packet_loss":  # the only transform that reads the last clean frame
+    def _remember_clean(self, obs: dict, fire: list[bool], will_infer: Tensor) -> None:
+        """Keep, per env, the last clean frame the policy *read* (an inference step that was not
+        corrupted). Frames at steps without inference are never read, and a lazy sweep does not even
+        render them, so they are not remembered: eager and lazy rendering give the same stale regions."""
+        if not self.perturbation.needs_clean:
             return
         images = {k: v for k, v in obs.items() if k.startswith("observation.image") and isinstance(v, Tensor)}
         if self._clean is None:
             self._clean = {k: v.clone() for k, v in images.items()}
             return
-        keep = torch.tensor([not f for f in fire])
+        keep = torch.tensor([bool(w) and not f for f, w in zip(fire, will_infer.tolist(), strict=True)])
         for k, v in images.items():
             self._clean[k][keep] = v[keep]
 
