@@ -5,17 +5,24 @@ registry, and derives the modeling and processor modules from the registered con
 each supported name to its CARE subclass therefore makes ``--policy.path=<any pi05 checkpoint>
 --policy.care.tau=1.0`` work in lerobot-eval, lerobot-train and lerobot-rollout. With ``care.tau``
 unset the subclasses are vanilla LeRobot (see tests/test_parity.py).
+
+It also ends the running stock CLI with one line and exit status 2 on a bad config value
+(``exit_on_config_error``), instead of draccus' traceback.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import importlib
 import json
+import sys
 from pathlib import Path
 
+from draccus.utils import DecodingError
 from lerobot.configs.policies import PreTrainedConfig
 
-from lerobot_care.care.config import CareConfig
+from lerobot_care.care.config import CareConfig, ConfigError, config_error_message
 from lerobot_care.care.policy_config import CARE_CONFIG_NAME
 
 # type name -> (vanilla config class path, CARE config class path)
@@ -64,7 +71,56 @@ def install() -> None:
         registry[name] = _load(care_path, "lerobot_care.policies")
     _patch_choice_name()
     _patch_from_pretrained()
+    _guard_stock_entry_points()
     _INSTALLED = True
+
+
+@contextlib.contextmanager
+def exit_on_config_error(prog: str):
+    """A bad config value inside the block ends the command the way argparse does: one line on stderr,
+    ``<prog>: error: <message naming the field and the value>``, and exit status 2. Every other
+    exception passes through untouched."""
+    try:
+        yield
+    except Exception as e:
+        message = config_error_message(e)
+        if message is None:
+            raise
+        sys.stdout.flush()
+        print(f"{prog}: error: {message}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None
+
+
+# Stock CLIs whose parse errors get the one-line treatment: module, parsed entry function, program.
+# Each ``main()`` runs ``register_third_party_plugins()`` (which imports this plugin) and only then looks
+# up its entry function in the module's globals, so rebinding that global routes the CLI through the
+# guard without touching LeRobot's files.
+_STOCK_ENTRY_POINTS = (
+    ("lerobot.scripts.lerobot_eval", "eval_main", "lerobot-eval"),
+    ("lerobot.scripts.lerobot_train", "train", "lerobot-train"),
+    ("lerobot.scripts.lerobot_rollout", "rollout", "lerobot-rollout"),
+)
+
+
+def _guard_stock_entry_points() -> None:
+    # Only modules already imported, i.e. the CLI that is running: importing the others would slow
+    # every plugin import down for nothing.
+    for module_name, attr, prog in _STOCK_ENTRY_POINTS:
+        module = sys.modules.get(module_name)
+        entry = getattr(module, attr, None) if module is not None else None
+        if entry is None or getattr(entry, "_care_guarded", False):
+            continue
+        setattr(module, attr, _guarded(entry, prog))
+
+
+def _guarded(entry, prog: str):
+    @functools.wraps(entry)  # keeps the __wrapped__ chain: inspect.unwrap still reaches the undecorated fn
+    def guarded(*args, **kwargs):
+        with exit_on_config_error(prog):
+            return entry(*args, **kwargs)
+
+    guarded._care_guarded = True
+    return guarded
 
 
 def _patch_choice_name() -> None:
@@ -93,7 +149,16 @@ def _patch_from_pretrained() -> None:
         }
         saved = load_saved_care(pretrained_name_or_path, **hub_kwargs)
         saved_args = [f"--care.{k}={v}" for k, v in saved.items()] if saved else []
-        return original(cls, pretrained_name_or_path, cli_overrides=saved_args + user, **kwargs)
+        args = saved_args + user
+        try:
+            return original(cls, pretrained_name_or_path, cli_overrides=args, **kwargs)
+        except DecodingError as e:
+            # A care value draccus cannot decode (tau=abc) escapes the callers' config classes as a
+            # bare DecodingError whose text lacks the field's rule; give it CareConfig's own message.
+            message = CareConfig.decoding_message(e, args)
+            if message is None:
+                raise
+            raise ConfigError(message) from e
 
     PreTrainedConfig.from_pretrained = classmethod(from_pretrained)
 
@@ -105,7 +170,7 @@ def check_care_flags(args: list[str]) -> None:
         if arg.startswith("--care."):
             key = arg[len("--care.") :].split("=", 1)[0]
             if key not in valid:
-                raise ValueError(
+                raise ConfigError(
                     f"unknown CARE option --policy.care.{key} (in {arg!r}); valid options: "
                     + ", ".join(f"--policy.care.{v}" for v in valid)
                 )

@@ -134,3 +134,83 @@ def test_hub_sidecar_is_read_through_the_hub_cache(tmp_path, monkeypatch):
     assert load_saved_care("someone/absent", cache_dir=str(tmp_path)) is None
     loaded = PreTrainedConfig.from_pretrained(repo, cache_dir=str(tmp_path))
     assert loaded.care.tau == 1.5
+
+
+# --- errors a user can read ---------------------------------------------------------------------------
+
+
+def test_config_errors_are_value_errors_and_name_field_and_value():
+    from lerobot_care.care.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^care.tau must be a finite number > 0, got -1.0$"):
+        CareConfig(tau=-1.0)
+    assert issubclass(ConfigError, ValueError)
+    assert set(CareConfig.REQUIREMENTS) == set(CareConfig.field_names())
+
+
+def test_config_error_message_unwraps_draccus():
+    from lerobot_care.care.config import config_error_message
+
+    for args, message in [
+        (["--care.tau=-2"], "care.tau must be a finite number > 0, got -2.0"),  # ParsingError -> ConfigError
+        (["--care.max_length=x"], "care.max_length: Couldn't parse 'x' into an int"),  # bare DecodingError
+    ]:
+        with pytest.raises(Exception) as err:
+            draccus.parse(CareACTConfig, args=args)
+        assert config_error_message(err.value) == message
+    assert config_error_message(RuntimeError("boom")) is None
+    with pytest.raises(Exception) as err:
+        draccus.parse(CareACTConfig, args=["--care.tau=abc"])
+    assert CareConfig.decoding_message(err.value, ["--care.tau=abc"]) == (
+        "care.tau must be a finite number > 0, got 'abc'"
+    )
+
+
+def test_exit_on_config_error_is_one_line_and_exit_2(capsys):
+    from lerobot_care.registry import exit_on_config_error
+
+    with pytest.raises(SystemExit) as e, exit_on_config_error("prog"):
+        CareConfig(tau=1.0, gamma=2.0)
+    assert e.value.code == 2
+    assert capsys.readouterr().err == "prog: error: care.gamma must lie in (0, 1], got 2.0\n"
+    with pytest.raises(KeyError), exit_on_config_error("prog"):  # anything else passes through
+        raise KeyError("x")
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--policy.care.tau=0"], "care.tau must be a finite number > 0, got 0.0"),
+        (["--policy.care.tau=nan"], "care.tau must be a finite number > 0, got nan"),
+        (["--policy.care.tau=x"], "care.tau must be a finite number > 0, got 'x'"),
+        (["--policy.care.tau=1", "--policy.care.gamma=1.5"], "care.gamma must lie in (0, 1], got 1.5"),
+        (["--policy.care.tau=1", "--policy.care.gamma=high"], "care.gamma must lie in (0, 1], got 'high'"),
+        (["--policy.care.tau=1", "--policy.care.max_length=0"],
+         "care.max_length (the cap on H) must be an integer >= 1, got 0"),
+        (["--policy.care.tau=1", "--policy.care.max_length=2.5"],
+         "care.max_length (the cap on H) must be an integer >= 1, got '2.5'"),
+        (["--policy.care.tau=1", "--policy.care.init_length=0"], "care.init_length must be an integer >= 1, got 0"),
+        (["--policy.care.tau=1", "--policy.care.init_length=6"],
+         "care.init_length must lie in [1, H_max=5] (H_max = min(care.max_length, K // 2), K=10 for policy type "
+         "'act'), got 6"),
+        (["--policy.care.tau=1", "--policy.care.eps=-1"], "care.eps must be a finite number > 0, got -1.0"),
+        (["--policy.care.tau=1", "--policy.care.eps=tiny"], "care.eps must be a finite number > 0, got 'tiny'"),
+        (["--policy.care.eps=0.1"], "care.eps=0.1 was set but care.tau is not; CARE is enabled by --policy.care.tau"),
+        (["--policy.care.tua=1"], "unknown CARE option --policy.care.tua (in '--care.tua=1'); valid options:"),
+    ],
+)
+def test_stock_lerobot_eval_entry_ends_with_one_line_for_every_care_field(tmp_path, monkeypatch, capsys, args, message):
+    """In process, through the entry function that lerobot-eval's main() calls after plugin discovery
+    (tests/test_errors_cli.py runs the real command for a few of these)."""
+    from lerobot.scripts import lerobot_eval
+
+    from lerobot_care import registry
+
+    registry._guard_stock_entry_points()  # what importing the plugin does inside the CLI
+    d = _save(make_policy_config("act", chunk_size=10, n_action_steps=5), tmp_path / "ckpt")
+    argv = ["lerobot-eval", f"--policy.path={d}", *args, "--env.type=metaworld", "--policy.device=cpu"]
+    monkeypatch.setattr(sys, "argv", argv)
+    with pytest.raises(SystemExit) as e:
+        lerobot_eval.eval_main()
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert e.value.code == 2 and last.startswith(f"lerobot-eval: error: {message}"), last

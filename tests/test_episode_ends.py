@@ -60,3 +60,23 @@ def test_care_infers_on_the_due_sub_batch_only():
     assert any(n < 3 for _, n, _ in sizes), "the test needs steps where only some envs are due"
     for r in records:
         assert r.batch_size == len(by_step[r.step])  # telemetry reports the size the policy received
+
+
+def test_care_policy_time_includes_the_length_selection(monkeypatch):
+    """A fake clock advanced only inside the selection rule: the recorded time must contain it."""
+    import lerobot_care.care.mixin as mixin
+
+    clock = {"t": 0.0}
+    monkeypatch.setattr(mixin.time, "perf_counter", lambda: clock["t"])
+    rule = mixin.select_execution_length
+
+    def slow_rule(*args, **kwargs):
+        clock["t"] += 100.0
+        return rule(*args, **kwargs)
+
+    monkeypatch.setattr(mixin, "select_execution_length", slow_rule)
+    policy = _make("act", care=CareConfig(tau=0.4, max_length=8))
+    policy.reset()
+    for obs in _observations(3, 2):
+        policy.select_action(obs)
+    assert policy.care_telemetry and all(r.policy_time_s == 100.0 for r in policy.care_telemetry)

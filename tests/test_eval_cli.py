@@ -66,3 +66,25 @@ def test_lerobot_eval_libero_with_care(tmp_path):
         ["--env.type=libero", "--env.task=libero_goal", "--env.task_ids=[0]", "--env.episode_length=25"],
     )
     _check_care_block(info, n_steps=25)
+
+
+@pytest.mark.sim
+def test_lerobot_care_eval_metaworld_with_a_perturbation(tmp_path):
+    """lerobot-care-eval runs LeRobot's own eval_main (undecorated, past the plugin's error guard) with
+    the perturbation block, and reports the inference it hit."""
+    ckpt = save_checkpoint(tmp_path / "ckpt", "act", METAWORLD_FEATURES, METAWORLD_ACTION, **TINY_ACT)
+    out = tmp_path / "eval"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "HF_HUB_OFFLINE": "1",
+           "LEROBOT_CARE_MAX_EPISODE_STEPS": "25"}
+    cmd = [
+        str(Path(sys.executable).with_name("lerobot-care-eval")), f"--policy.path={ckpt}", "--policy.device=cpu",
+        "--policy.care.tau=1.5", "--env.type=metaworld", "--env.task=metaworld-push-v3",
+        "--perturbation.type=random_state", "--perturbation.step=5", "--eval.n_episodes=2",
+        "--eval.batch_size=2", f"--output_dir={out}",
+    ]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    (task,) = json.loads((out / "eval_info.json").read_text())["per_task"]
+    for ep in task["metrics"]["care"]["episodes"]:
+        assert ep["perturbation"] == "random_state" and ep["armed_step"] == 5
+        assert ep["hit_step"] >= 5 and ep["hit_step"] in ep["inference_steps"] and len(ep["perturbed_lengths"]) == 1

@@ -87,6 +87,61 @@ def test_available_lists_the_eight_paper_ids_and_get_builds_each():
         assert p.id == pid and p.modalities == frozenset(expected_modalities[pid])
 
 
+def test_each_class_states_its_facts_next_to_modalities():
+    facts = {pid: (P.perturbation_class(pid).bounds_read, P.perturbation_class(pid).needs_clean) for pid in IDS}
+    assert facts == {
+        "blackout": (None, False), "overexposure": (None, False), "motion_blur": (None, False),
+        "packet_loss": (None, True), "zero_fill": (None, False), "state_spike": (slice(0, 3), False),
+        "random_state": (slice(None), False), "data_loss": (None, False),
+    }
+    for pid in IDS:
+        assert P.get(pid).reads_bounds == (facts[pid][0] is not None)
+    assert P.ids_with("state") == ["zero_fill", "state_spike", "random_state", "data_loss"]
+    assert P.ids_with("image") == ["blackout", "overexposure", "motion_blur", "packet_loss", "data_loss"]
+
+
+@pytest.mark.parametrize("pid", IDS)
+def test_declared_facts_match_what_each_perturbation_does(pid):
+    """bounds_read: exactly those components follow the bounds; needs_clean: the output depends on clean."""
+    cls = P.perturbation_class(pid)
+    obs = make_obs(uint8_images(2, 32, 200, seed=3), state=torch.zeros(2, 8))
+    low, high = StateBounds(torch.full((8,), 2.0), "env"), StateBounds(torch.full((8,), 5.0), "env")
+    a, b = run(pid, obs, bounds=low)[STATE], run(pid, obs, bounds=high)[STATE]
+    differs = (a != b).any(0)
+    expected = torch.zeros(8, dtype=torch.bool)
+    if cls.bounds_read is not None:
+        expected[cls.bounds_read] = True
+    assert torch.equal(differs, expected)
+    clean_a = {CAM: uint8_images(2, 32, 200, seed=4), CAM2: uint8_images(2, 32, 200, seed=5)}
+    clean_b = {CAM: uint8_images(2, 32, 200, seed=6), CAM2: uint8_images(2, 32, 200, seed=7)}
+    depends = not torch.equal(run(pid, obs, clean=clean_a)[CAM], run(pid, obs, clean=clean_b)[CAM])
+    assert depends == cls.needs_clean
+
+
+def test_bounds_source_and_clean_frames_follow_the_class_facts():
+    from dataclasses import dataclass
+    from typing import ClassVar
+
+    from lerobot_care.perturbations.schedule import ObservationCorruptor
+
+    @dataclass(frozen=True)
+    class Gripper(P.Perturbation):  # a perturbation outside the registry, known only by its facts
+        id: ClassVar[str] = "gripper_jam"
+        modalities: ClassVar[frozenset[str]] = frozenset({"state"})
+        bounds_read: ClassVar[slice | None] = slice(3, 4)
+        needs_clean: ClassVar[bool] = True
+
+        def _apply(self, obs, generator, bounds, clean):
+            return {**obs, STATE: obs[STATE] + (0 if clean is None else 1)}
+
+    mixed = StateBounds(torch.tensor([1.0, 1.0, 1.0, math.inf]), "env")
+    assert mixed.source_used_for(Gripper()) == "fallback" and mixed.source_used_for("state_spike") == "env"
+    corruptor = ObservationCorruptor(Gripper(), [1], bounds=mixed)
+    obs = {CAM: float_images(1), STATE: torch.zeros(1, 4)}
+    corruptor(obs, torch.tensor([True]))  # step 0: clean, remembered because the class needs it
+    assert torch.equal(corruptor(obs, torch.tensor([True]))[STATE], torch.ones(1, 4))
+
+
 def test_unknown_id_and_unknown_param_are_errors_naming_them():
     with pytest.raises(ValueError, match=r"'glare'.*blackout.*data_loss"):
         P.get("glare")
@@ -544,3 +599,29 @@ def test_channel_axis_detection():
     assert channel_axis(torch.zeros(2, 3, 5, 3, dtype=torch.uint8)) == -1  # tie: raw frames are HWC
     with pytest.raises(ValueError, match=r"\(2, 4, 5, 7\)"):
         run("motion_blur", {CAM: torch.zeros(2, 4, 5, 7)})
+
+
+# --- --perturbation.* flags -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--perturbation.step=x"], "perturbation.step must be an integer >= 0, got 'x'"),
+        (["--perturbation.duration", "1.5"], "perturbation.duration must be an integer >= 1, got '1.5'"),
+        (["--perturbation.seed=s"], "perturbation.seed must be an integer >= 0, got 's'"),
+        (["--perturbation.stpe=3"], "unknown option --perturbation.stpe (in '--perturbation.stpe=3'); valid options: "
+                                    "--perturbation.type, --perturbation.step, --perturbation.duration, "
+                                    "--perturbation.seed"),
+    ],
+)
+def test_perturbation_flags_are_checked_before_the_parser(args, message):
+    from lerobot_care.care.config import ConfigError
+    from lerobot_care.perturbations.schedule import PerturbationConfig
+
+    with pytest.raises(ConfigError) as err:
+        PerturbationConfig.check_cli_args(["--policy.care.tau=1", *args])
+    assert str(err.value) == message
+    PerturbationConfig.check_cli_args(["--perturbation.step", "3", "--perturbation.type=blackout"])
+    with pytest.raises(ConfigError, match=r"^perturbation.seed must be an integer >= 0, got -1$"):
+        PerturbationConfig(seed=-1)

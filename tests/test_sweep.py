@@ -118,7 +118,8 @@ def test_protocol_files_parse_and_bad_input_is_named(tmp_path):
         if path.name == "base.yaml":
             continue
         cfg = parse_sweep_config(path, ["--policy_path=/ckpt"])
-        assert cfg.episodes_per_step == 10 and len(cfg.perturbations) == 8 and cfg.duration == 1
+        expected = 3 if path.name.startswith("metaworld") else 8  # the paper's Meta-World table
+        assert cfg.episodes_per_step == 10 and len(cfg.perturbations) == expected and cfg.duration == 1
         assert {"vanilla", "care"} <= set(cfg.methods)
     mt50 = parse_sweep_config(ROOT / "configs/eval/metaworld_mt50_pi05.yaml", [])
     assert mt50.max_episode_steps == 300 and mt50.grid_for(300) == list(range(0, 300, 15))

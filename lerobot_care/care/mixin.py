@@ -26,7 +26,7 @@ class InferenceRecord:
     length: int  # selected execution length H
     curve: tuple[float, ...]  # R_1 .. R_Hmax; all zeros on a cold start
     cold_start: bool
-    policy_time_s: float  # wall time of the chunk inference this env took part in
+    policy_time_s: float  # wall time of the chunk inference this env took part in, incl. length selection
     batch_size: int  # how many envs shared that inference call
 
 
@@ -110,9 +110,8 @@ class CarePolicyMixin:
     def _care_infer(self, batch: dict[str, Any], idx: Tensor, bsz: int) -> ChunkBuffer:
         care = self.config.care
         sub = batch if idx.numel() == bsz else slice_batch(batch, idx, bsz)
-        t0 = time.perf_counter()
+        t0 = time.perf_counter()  # policy time = chunk inference + length selection (stopped below)
         chunk = self._care_predict_chunk(sub, idx)
-        policy_time = time.perf_counter() - t0
         buf = self._care_buffer
         if buf is None:
             self._care_h_max = care.horizon_cap(chunk.shape[1], where=f"policy type {self.name!r}")
@@ -129,8 +128,9 @@ class CarePolicyMixin:
         if cold.any():  # Algorithm 1, line 2: no previous chunk -> H_init
             lengths = torch.where(cold, torch.full_like(lengths, care.init_length), lengths)
             curve = curve.masked_fill(cold.unsqueeze(1), 0.0)
-        self._care_log.append((idx, buf.t, lengths, curve, cold, policy_time))
         buf.start(idx, chunk, lengths)
+        policy_time = time.perf_counter() - t0
+        self._care_log.append((idx, buf.t, lengths, curve, cold, policy_time))
         return buf
 
     # ---- which envs consume their observation at the coming select_action call -----------------

@@ -15,6 +15,8 @@ import draccus
 from lerobot.configs.policies import PreTrainedConfig
 from huggingface_hub.constants import CONFIG_NAME
 
+from lerobot_care.care.config import ConfigError
+
 CARE_CONFIG_NAME = "care_config.json"
 
 
@@ -39,7 +41,7 @@ class CarePolicyConfigMixin:
         if self.care.enabled:
             problems = self._care_incompatibilities()
             if problems:
-                raise ValueError(f"care.tau={self.care.tau!r} cannot be combined with {problems[0]}")
+                raise ConfigError(f"care.tau={self.care.tau!r} cannot be combined with {problems[0]}")
             self.care.horizon_cap(self.care_chunk_length, where=f"policy type {self.type!r}")
 
     def _save_pretrained(self, save_directory: Path) -> None:

@@ -41,6 +41,11 @@ class CareMetaworldGymEnv(_VanillaMetaworldGymEnv):
         self.last_raw_obs: np.ndarray | None = None  # metaworld's 39-dim observation (for experts)
         self.n_renders = 0
         self._last_image: np.ndarray | None = None
+        # Set by a sweep for deterministic policies: once the episode has ended, replay its terminal
+        # transition (no physics, no rendering) until the next rollout, as LeRobot's own
+        # FreezeAfterEpisodeEnd does for async envs. LeRobot's rollout discards those steps.
+        self.freeze_after_end = False
+        self._frozen: tuple | None = None
 
     def _ensure_env(self) -> None:
         if self._env is not None:
@@ -62,8 +67,22 @@ class CareMetaworldGymEnv(_VanillaMetaworldGymEnv):
         self._env = env
 
     def reset(self, seed=None, **kwargs):
+        from lerobot.envs.utils import NEW_ROLLOUT_OPTION
+
+        if self._frozen is not None and not (kwargs.get("options") or {}).get(NEW_ROLLOUT_OPTION):
+            obs, _, _, _, info = self._frozen
+            return obs, info
+        self._frozen = None
         self.render_next = True  # a policy always reads the first observation of an episode
         return super().reset(seed=seed, **kwargs)
+
+    def step(self, action):
+        if self._frozen is not None:
+            return self._frozen
+        obs, reward, terminated, truncated, info = super().step(action)
+        if self.freeze_after_end and (terminated or truncated):
+            self._frozen = (obs, 0.0, terminated, truncated, info)
+        return obs, reward, terminated, truncated, info
 
     def _format_raw_obs(self, raw_obs: np.ndarray):
         self.last_raw_obs = np.asarray(raw_obs).copy()

@@ -7,16 +7,25 @@ unchanged; the corruption is injected between the env preprocessor and the polic
 
     lerobot-care-eval --policy.path=<ckpt> --env.type=metaworld --env.task=metaworld-push-v3 \\
         --policy.care.tau=1.5 --perturbation.type=data_loss --perturbation.step=30 --perturbation.duration=1
+
+A bad ``--policy.care.*``, ``--perturbation.*`` or env setting ends it with one line,
+``lerobot-care-eval: error: <field> ... got <value>``, and exit status 2.
 """
 
-
+import inspect
+import sys
 from dataclasses import dataclass, field
 
 from lerobot.configs import parser
 from lerobot.configs.eval import EvalPipelineConfig
 
 from lerobot_care.eval_hooks import PerturbationPlan, perturbing
-from lerobot_care.evaluation.envs import check_perturbation_fits_env, make_perturbation, state_bounds_for
+from lerobot_care.evaluation.envs import (
+    check_perturbation_fits_env,
+    check_policy_fits_env,
+    make_perturbation,
+    state_bounds_for,
+)
 from lerobot_care.perturbations import get
 from lerobot_care.perturbations.schedule import PerturbationConfig
 
@@ -27,6 +36,7 @@ class CareEvalPipelineConfig(EvalPipelineConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        check_policy_fits_env(self.policy, self.env)
         if self.perturbation.enabled:
             check_perturbation_fits_env(get(self.perturbation.type), self.env)
 
@@ -36,8 +46,8 @@ def plan_for(cfg: CareEvalPipelineConfig) -> PerturbationPlan | None:
     if not p.enabled:
         return None
     return PerturbationPlan(
-        make_perturbation(p.type, cfg.policy), p.step, duration=p.duration, bounds=state_bounds_for(cfg.env),
-        seed=p.seed,
+        make_perturbation(p.type, cfg.policy), p.step, duration=p.duration,
+        bounds=state_bounds_for(cfg.env, cfg.policy), seed=p.seed,
     )
 
 
@@ -47,17 +57,22 @@ def care_eval_main(cfg: CareEvalPipelineConfig) -> None:
 
     with perturbing(plan_for(cfg)):
         # eval_main is wrapped by parser.wrap, which only accepts an EvalPipelineConfig of that exact
-        # type; call the function it wraps with our (subclass) config instead.
-        lerobot_eval.eval_main.__wrapped__(cfg)
+        # type (and, in a CLI process, by the plugin's error guard); call the undecorated function with
+        # our (subclass) config instead.
+        inspect.unwrap(lerobot_eval.eval_main)(cfg)
 
 
 def main() -> None:
     from lerobot.utils.import_utils import register_third_party_plugins
     from lerobot.utils.utils import init_logging
 
+    from lerobot_care.registry import exit_on_config_error
+
     init_logging()
     register_third_party_plugins()
-    care_eval_main()
+    with exit_on_config_error("lerobot-care-eval"):
+        PerturbationConfig.check_cli_args(sys.argv[1:])
+        care_eval_main()
 
 
 if __name__ == "__main__":

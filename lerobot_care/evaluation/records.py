@@ -11,8 +11,9 @@ Fields (schema version 2)
 -------------------------
 model              policy name, e.g. "pi05", "smolvla".
 method             execution rule, e.g. "vanilla", "care", "aac", "fixed_h5" (fixed H = 5),
-                   "initial1" (CARE with cold-start length 1). ``fixed_h<N>`` is parsed by the
-                   report's SR-vs-H plot.
+                   "initial1" (H = 1 at the first inference, then fixed H = 15 at every later one:
+                   the paper's cold-start-only baseline, Appendix "Effect of cold start"; not CARE).
+                   ``fixed_h<N>`` is parsed by the report's SR-vs-H plot.
 suite              benchmark suite, e.g. "libero_goal", "metaworld_mt50".
 task               task name (unique within a suite); ``task_id`` its integer index in the suite.
 perturbation       perturbation name ("blackout", "data_loss", ...) or "clean".

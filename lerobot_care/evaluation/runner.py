@@ -32,7 +32,13 @@ from lerobot_care.eval_hooks import (
     last_corruptor,
     perturbing,
 )
-from lerobot_care.evaluation.envs import check_perturbation_fits_env, make_perturbation, state_bounds_for
+from lerobot_care.care.config import ConfigError
+from lerobot_care.evaluation.envs import (
+    check_perturbation_fits_env,
+    check_policy_fits_env,
+    make_perturbation,
+    state_bounds_for,
+)
 from lerobot_care.evaluation.protocol import SweepConfig, parse_sweep_config
 from lerobot_care.evaluation.fingerprint import (
     NOT_IN_FINGERPRINT,
@@ -123,6 +129,10 @@ def _check_init_states(vec_env, indices: list[int]) -> None:
             )
 
 
+# Policies whose actions for one env do not depend on the other rows of the batch, nor on any RNG.
+DETERMINISTIC_TYPES = ("act",)
+
+
 class LazyRender:
     """Env postprocessor wrapper: after the policy acted, tells each sub-env whether to render the
     observation of the coming step. Only envs whose next ``select_action`` call infers a chunk
@@ -157,10 +167,7 @@ class SweepRunner:
         self._checkpoint_id = None
 
     def _grid(self, max_steps: int, method: str) -> list[int]:
-        try:
-            return self.cfg.grid_for(max_steps, method)
-        except TypeError:  # protocol without method-aware grids
-            return self.cfg.grid_for(max_steps)
+        return self.cfg.grid_for(max_steps, method)
 
     def policy_config(self, method: str):
         """The method's resolved policy config (checkpoint config + sidecar + the method's flags)."""
@@ -172,6 +179,14 @@ class SweepRunner:
         policy_cfg = PreTrainedConfig.from_pretrained(self.cfg.policy_path, cli_overrides=flags)
         policy_cfg.pretrained_path = Path(self.cfg.policy_path)
         check_render_matches_policy(self.cfg.env, policy_cfg)
+        check_policy_fits_env(policy_cfg, self.cfg.env)
+        n = self.cfg.fixed_length(method)
+        if n is not None and getattr(policy_cfg, "care", None) is not None and policy_cfg.care.enabled:
+            raise ConfigError(
+                f"method {method!r} sets --n_action_steps={n} (fixed H) but the checkpoint's care_config.json "
+                f"turns CARE on (care.tau={policy_cfg.care.tau!r}); add --care.tau=null to its flags or drop "
+                f"--n_action_steps"
+            )
         return policy_cfg
 
     def _policy(self, policy_cfg):
@@ -272,6 +287,7 @@ class SweepRunner:
 
         policy, pre, post, env_pre, env_post, policy_cfg, fp = stack
         cfg, n = self.cfg, vec_env.num_envs
+        bounds = state_bounds_for(cfg.env, policy_cfg)
         # Pad to the batch size with copies of the first episode; their results are dropped.
         padded = batch + [batch[0]] * (n - len(batch))
         seeds = [cfg.seed + e.index for e in padded]
@@ -281,7 +297,7 @@ class SweepRunner:
         if perturbation != CLEAN:
             plan = PerturbationPlan(
                 make_perturbation(perturbation, policy_cfg), [e.armed_step for e in padded], duration=cfg.duration,
-                bounds=self.bounds, seed=cfg.seed,
+                bounds=bounds, seed=cfg.seed,
                 seeds=[key_seed(cfg.seed, task, e.perturbation, e.armed_step, e.index) for e in padded],
             )
         # Policy noise (Diffusion, flow matching) comes from the global RNG, drawn for the whole batch:
@@ -292,6 +308,10 @@ class SweepRunner:
         if subs is not None:
             env_post = LazyRender(env_post, policy, subs)
             renders_before = sum(e.n_renders for e in subs)
+            # A finished env's later steps are discarded. Skipping them changes what that env's policy
+            # row reads afterwards, which cannot affect the other rows of a deterministic policy only.
+            for e in subs:
+                e.freeze_after_end = policy_cfg.type in DETERMINISTIC_TYPES
         start = time.perf_counter()
         with perturbing(plan):
             out = lerobot_eval.rollout(
@@ -321,7 +341,7 @@ class SweepRunner:
                     extra={
                         "group": group,
                         "inference_steps": s["inference_steps"],
-                        "bounds_source": self.bounds.source_used_for(ep.perturbation)
+                        "bounds_source": bounds.source_used_for(ep.perturbation)
                         if ep.perturbation != CLEAN else "unused",
                         **extra_batch,
                     },
@@ -347,6 +367,8 @@ def main(argv: list[str] | None = None) -> None:
     from lerobot.utils.import_utils import register_third_party_plugins
     from lerobot.utils.utils import init_logging
 
+    from lerobot_care.registry import exit_on_config_error
+
     init_logging()
     register_third_party_plugins()
     args = list(sys.argv[1:] if argv is None else argv)
@@ -355,8 +377,10 @@ def main(argv: list[str] | None = None) -> None:
         if a.startswith("--config_path="):
             config_path = a.split("=", 1)[1]
             args.remove(a)
-    cfg = parse_sweep_config(config_path, args)
-    n = SweepRunner(cfg).run()
+    with exit_on_config_error("lerobot-care-sweep"):
+        cfg = parse_sweep_config(config_path, args)
+        runner = SweepRunner(cfg)
+        n = runner.run()
     print(f"lerobot-care-sweep: wrote {n} rows to {Path(cfg.output_dir) / 'rows.jsonl'}")
 
 

@@ -9,6 +9,7 @@ from lerobot_care.perturbations.bounds import (
     bounds_from_space,
     libero_state_bounds,
     metaworld_state_bounds,
+    xvla_libero_state_bounds,
 )
 from lerobot_care.perturbations.image import (
     IMAGENET_NORMALIZATION,
@@ -22,7 +23,14 @@ from lerobot_care.perturbations.image import (
     sample_angles,
     sample_packet_layout,
 )
-from lerobot_care.perturbations.registry import DataLoss, Perturbation, available, get
+from lerobot_care.perturbations.registry import (
+    DataLoss,
+    Perturbation,
+    available,
+    get,
+    ids_with,
+    perturbation_class,
+)
 from lerobot_care.perturbations.state import RandomState, StateSpike, ZeroFill
 
 __all__ = [
@@ -42,9 +50,12 @@ __all__ = [
     "available",
     "bounds_from_space",
     "get",
+    "ids_with",
     "libero_state_bounds",
     "line_kernel",
     "metaworld_state_bounds",
+    "perturbation_class",
     "sample_angles",
     "sample_packet_layout",
+    "xvla_libero_state_bounds",
 ]

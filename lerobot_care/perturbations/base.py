@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+from typing import ClassVar
 
 import torch
 
@@ -21,12 +22,26 @@ def require_generator(perturbation_id: str, generator: object) -> torch.Generato
 class Transform(abc.ABC):
     """Base of the perturbation dataclasses: checks the generator once, then calls ``_apply``.
 
-    Subclasses set ``id`` and ``modalities`` as class variables and implement
-    ``_apply(obs, generator, bounds, clean) -> dict``, returning a new dict and never mutating ``obs``.
+    Subclasses implement ``_apply(obs, generator, bounds, clean) -> dict``, returning a new dict and
+    never mutating ``obs``, and state their facts as class variables. The rest of the package derives
+    its bookkeeping from these facts and keeps no list of ids of its own:
+
+    - ``id``: the name in configs and rows;
+    - ``modalities``: what it corrupts, a subset of {"image", "state"} (checked against the env);
+    - ``bounds_read``: the state components whose upper bounds it writes, as a slice of the state
+      vector; None when it reads no bounds (``StateBounds.source_used_for`` reports "unused");
+    - ``needs_clean``: whether it reads the last clean observation (``clean=``), which the schedule
+      then keeps per env.
     """
 
-    id: str
-    modalities: frozenset[str]
+    id: ClassVar[str]
+    modalities: ClassVar[frozenset[str]]
+    bounds_read: ClassVar[slice | None] = None
+    needs_clean: ClassVar[bool] = False
+
+    @property
+    def reads_bounds(self) -> bool:
+        return self.bounds_read is not None
 
     def __call__(
         self,

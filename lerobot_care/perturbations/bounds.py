@@ -25,11 +25,20 @@ METAWORLD_HAND_LOW = (-0.525, 0.348, -0.0525)
 METAWORLD_HAND_HIGH = (0.525, 1.025, 0.7)
 METAWORLD_GRIPPER_HIGH = 1.0
 
-# Which state components each perturbation reads from the bounds; the others read none.
-_COMPONENTS_READ = {"state_spike": slice(0, 3), "random_state": slice(None)}
-_READS_NO_BOUNDS = frozenset(
-    {"blackout", "overexposure", "motion_blur", "packet_loss", "zero_fill", "data_loss"}
-)
+# X-VLA on LIBERO sees a different state from every other policy. LeRobot 0.6.1 gives any XVLAConfig
+# the env processor of lerobot/policies/xvla/processor_xvla.py (make_env_pre_post_processors in
+# lerobot/envs/factory.py), whose LiberoProcessorStep builds a 20-dim state: the eef position (3), the
+# eef rotation as 6D (the first two columns of its rotation matrix), one constant 0, then 10 zeros.
+# In X-VLA's ee6d layout (lerobot/policies/xvla/action_hub.py, EE6DActionSpace: 2 x [xyz, rot6d,
+# gripper], gripper_idx = (9, 19)) component 9 is the gripper slot, which LeRobot fills with 0 (X-VLA
+# gets no gripper reading on LIBERO) and 10-19 are the absent second arm.
+XVLA_STATE_DIM = 20
+XVLA_POSITION = slice(0, 3)
+XVLA_ROTATION_6D = slice(3, 9)
+XVLA_GRIPPER = 9
+XVLA_SECOND_ARM = slice(10, 20)
+# Entries of a rotation matrix lie in [-1, 1]: an exact bound for the 6D rotation, not a fallback.
+ROTATION_6D_HIGH = 1.0
 
 
 # eq=False: the generated __eq__ would compare tensors elementwise and fail on truth-testing;
@@ -62,11 +71,15 @@ class StateBounds:
     def dim(self) -> int:
         return self.high.numel()
 
-    def spike_values(self) -> Tensor:
-        """The (3,) values state_spike writes: the first three upper bounds, non-finite ones -> 1.0."""
-        if self.dim < 3:
-            raise ValueError(f"state_spike needs a state of at least 3 components, bounds have D={self.dim}")
-        head = self.high[:3]
+    def spike_values(self, components: slice = slice(0, 3)) -> Tensor:
+        """The values state_spike writes to ``components`` (its ``bounds_read``, the first three): their
+        upper bounds, non-finite ones -> 1.0."""
+        needed = components.stop if components.stop is not None else self.dim
+        if self.dim < needed:
+            raise ValueError(
+                f"state_spike needs a state of at least {needed} components, bounds have D={self.dim}"
+            )
+        head = self.high[components]
         return torch.where(torch.isfinite(head), head, torch.full_like(head, SPIKE_FALLBACK))
 
     def abs_bounds(self) -> Tensor:
@@ -77,18 +90,19 @@ class StateBounds:
             fallback = torch.full((self.dim,), RANDOM_STATE_FALLBACK_OTHER, dtype=torch.float64)
         return torch.where(torch.isfinite(self.high), self.high.abs(), fallback)
 
-    def source_used_for(self, perturbation_id: str) -> str:
-        """"env" / "fallback" / "mixed": where the bounds ``perturbation_id`` writes come from.
+    def source_used_for(self, perturbation) -> str:
+        """"env" / "fallback" / "mixed": where the bounds that ``perturbation`` (an id or a transform)
+        writes come from, over the components its class declares in ``bounds_read``.
 
         "unused" for perturbations that read no bounds. Meant for the results table, so a number
         produced with fallback bounds is never mistaken for one produced with the env's.
         """
-        if perturbation_id in _READS_NO_BOUNDS:
+        from lerobot_care.perturbations.registry import perturbation_class  # registry imports this module
+
+        components = perturbation_class(perturbation).bounds_read
+        if components is None:
             return "unused"
-        if perturbation_id not in _COMPONENTS_READ:
-            known = sorted(_READS_NO_BOUNDS | _COMPONENTS_READ.keys())
-            raise ValueError(f"unknown perturbation id {perturbation_id!r}; valid ids: {known}")
-        finite = torch.isfinite(self.high[_COMPONENTS_READ[perturbation_id]])
+        finite = torch.isfinite(self.high[components])
         if bool(finite.all()):
             return "env"
         if not bool(finite.any()):
@@ -128,3 +142,23 @@ def libero_state_bounds(dim: int = 8) -> StateBounds:
     if not isinstance(dim, int) or isinstance(dim, bool) or dim < 1:
         raise ValueError(f"state dim must be an integer >= 1, got {dim!r}")
     return StateBounds(torch.full((dim,), math.inf, dtype=torch.float64), "env-infinite")
+
+
+def xvla_libero_state_bounds() -> StateBounds:
+    """Bounds of the 20-dim state that X-VLA's LIBERO env processor builds (layout above).
+
+    This is the space state perturbations act in for X-VLA: they run after the env preprocessor, as
+    for every model (paper, Appendix "Perturbation Implementation": after preprocessing, before model
+    inference), and X-VLA's preprocessor has already replaced LIBERO's 8-dim state by this one.
+    - position (0-2): LIBERO's boxes are +-inf, so the paper's fallback 1 applies, as for the 8-dim state;
+    - 6D rotation (3-8): 1, the exact bound of a rotation-matrix entry (the paper's pi is the bound of
+      an axis-angle component, which this state does not have);
+    - gripper slot (9): +-inf, so the fallback 1. LeRobot writes 0 there, and X-VLA's ee6d action space
+      zeroes proprio[..., (9, 19)] before the model, so corrupting it changes nothing X-VLA sees;
+    - second arm (10-19): 0. These are constant zeros, not state: random_state draws |x'| from
+      [0, 0], so it leaves them 0, and state_spike never reaches them.
+    """
+    high = torch.full((XVLA_STATE_DIM,), math.inf, dtype=torch.float64)
+    high[XVLA_ROTATION_6D] = ROTATION_6D_HIGH
+    high[XVLA_SECOND_ARM] = 0.0
+    return StateBounds(high, "xvla-libero-layout")

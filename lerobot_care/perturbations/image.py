@@ -413,6 +413,7 @@ class PacketLoss(Transform):
 
     id: ClassVar[str] = "packet_loss"
     modalities: ClassVar[frozenset[str]] = frozenset({"image"})
+    needs_clean: ClassVar[bool] = True  # stale rectangles come from the last clean frame
     n_rects: int = PAPER_N_RECTS  # paper: 20
     rect_height: tuple[int, int] = PAPER_RECT_HEIGHT  # inclusive, paper: 10-24 px
     rect_width: tuple[int, int] = PAPER_RECT_WIDTH  # inclusive, paper: 150-199 px

@@ -1,4 +1,5 @@
-"""Perturbations by name: the Perturbation protocol, the composite data_loss, and ``get`` / ``available``."""
+"""Perturbations by name: the Perturbation protocol, the composite data_loss, ``get`` / ``available``, and
+the per-class facts (``modalities``, ``bounds_read``, ``needs_clean``) looked up by id."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from typing import ClassVar
 
 import torch
 
+from lerobot_care.care.config import ConfigError
 from lerobot_care.perturbations.base import Transform
 from lerobot_care.perturbations.bounds import StateBounds
 from lerobot_care.perturbations.image import Blackout, MotionBlur, Normalization, Overexposure, PacketLoss
@@ -48,11 +50,31 @@ def available() -> list[str]:
     return list(_REGISTRY)
 
 
+def perturbation_class(perturbation) -> type[Transform]:
+    """The class of ``perturbation`` (an id, a transform or a transform class), whose class variables
+    hold its facts, without building it."""
+    if isinstance(perturbation, type) and issubclass(perturbation, Transform):
+        return perturbation
+    if isinstance(perturbation, Transform):
+        return type(perturbation)
+    if not isinstance(perturbation, str) or perturbation not in _REGISTRY:
+        raise ConfigError(f"unknown perturbation id {perturbation!r}; valid ids: {available()}")
+    return _REGISTRY[perturbation]
+
+
+def ids_with(modality: str) -> list[str]:
+    """The ids of the perturbations that corrupt ``modality`` ("image" or "state"), in the paper's order;
+    data_loss is in both."""
+    if modality not in ("image", "state"):
+        raise ValueError(f"modality must be 'image' or 'state', got {modality!r}")
+    return [pid for pid, cls in _REGISTRY.items() if modality in cls.modalities]
+
+
 def get(id: str, **params) -> Perturbation:  # noqa: A002 - "id" is the perturbation's name in every config
     """The perturbation ``id`` built with ``params`` (e.g. ``get("overexposure", alpha=0.5)``)."""
-    if not isinstance(id, str) or id not in _REGISTRY:
-        raise ValueError(f"unknown perturbation id {id!r}; valid ids: {available()}")
-    cls = _REGISTRY[id]
+    if not isinstance(id, str):
+        raise ConfigError(f"unknown perturbation id {id!r}; valid ids: {available()}")
+    cls = perturbation_class(id)
     valid = [f.name for f in fields(cls)]
     unknown = sorted(set(params) - set(valid))
     if unknown:

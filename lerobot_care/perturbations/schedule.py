@@ -92,8 +92,9 @@ class ObservationCorruptor:
     """Applies one perturbation to the rows of a batched observation that the schedule selects.
 
     It keeps, per env, the most recent clean images when the perturbation's class sets ``needs_clean``
-    (``packet_loss`` copies stale regions from them), and a generator seeded ``seed + env`` so that each env's corruption does not depend on its
-    batch mates. ``step`` counts calls since construction: build one per rollout.
+    (``packet_loss`` copies stale regions from them), and a generator seeded ``seed + env`` so that
+    each env's corruption does not depend on its batch mates. ``step`` counts calls since
+    construction: build one per rollout.
     """
 
     def __init__(

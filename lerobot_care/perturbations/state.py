@@ -72,12 +72,13 @@ class StateSpike(Transform):
 
     id: ClassVar[str] = "state_spike"
     modalities: ClassVar[frozenset[str]] = frozenset({"state"})
+    bounds_read: ClassVar[slice | None] = slice(0, 3)  # the end-effector position
 
     def _apply(self, obs: dict, generator: torch.Generator, bounds: StateBounds | None, clean: dict | None) -> dict:
         state = state_of(self.id, obs)
-        values = resolve_bounds(self.id, bounds, state.shape[-1]).spike_values()
+        values = resolve_bounds(self.id, bounds, state.shape[-1]).spike_values(self.bounds_read)
         out = state.clone()
-        out[..., :3] = values.to(dtype=state.dtype, device=state.device)
+        out[..., self.bounds_read] = values.to(dtype=state.dtype, device=state.device)
         return {**obs, STATE_KEY: out}
 
 
@@ -92,6 +93,7 @@ class RandomState(Transform):
 
     id: ClassVar[str] = "random_state"
     modalities: ClassVar[frozenset[str]] = frozenset({"state"})
+    bounds_read: ClassVar[slice | None] = slice(None)  # every component
 
     def _apply(self, obs: dict, generator: torch.Generator, bounds: StateBounds | None, clean: dict | None) -> dict:
         state = state_of(self.id, obs)

@@ -1,4 +1,4 @@
-"""CareACTConfig: LeRobot's ACTConfig plus the nested ``care`` block, registered as type "act"."""
+"""CareACTConfig: LeRobot's ACTConfig plus nested ``care`` and ``robustvla``, registered as type "act"."""
 
 from dataclasses import dataclass, field
 
@@ -6,11 +6,14 @@ from lerobot.policies.act.configuration_act import ACTConfig
 
 from lerobot_care.care.config import CareConfig
 from lerobot_care.care.policy_config import CarePolicyConfigMixin
+from lerobot_care.robustvla.config import RobustVLAConfig
+from lerobot_care.robustvla.policy_config import RobustVLAConfigMixin
 
 
 @dataclass
-class CareACTConfig(CarePolicyConfigMixin, ACTConfig):
+class CareACTConfig(RobustVLAConfigMixin, CarePolicyConfigMixin, ACTConfig):
     care: CareConfig = field(default_factory=CareConfig)
+    robustvla: RobustVLAConfig = field(default_factory=RobustVLAConfig)
 
     def _care_incompatibilities(self) -> list[str]:
         if self.temporal_ensemble_coeff is not None:

@@ -1,4 +1,4 @@
-"""CareDiffusionConfig: LeRobot's DiffusionConfig plus the nested ``care`` block, type "diffusion"."""
+"""CareDiffusionConfig: LeRobot's DiffusionConfig plus nested ``care`` and ``robustvla``, type "diffusion"."""
 
 from dataclasses import dataclass, field
 
@@ -6,11 +6,14 @@ from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
 from lerobot_care.care.config import CareConfig
 from lerobot_care.care.policy_config import CarePolicyConfigMixin
+from lerobot_care.robustvla.config import RobustVLAConfig
+from lerobot_care.robustvla.policy_config import RobustVLAConfigMixin
 
 
 @dataclass
-class CareDiffusionConfig(CarePolicyConfigMixin, DiffusionConfig):
+class CareDiffusionConfig(RobustVLAConfigMixin, CarePolicyConfigMixin, DiffusionConfig):
     care: CareConfig = field(default_factory=CareConfig)
+    robustvla: RobustVLAConfig = field(default_factory=RobustVLAConfig)
 
     @property
     def care_chunk_length(self) -> int:

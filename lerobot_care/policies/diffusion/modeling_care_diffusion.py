@@ -1,4 +1,7 @@
-"""CareDiffusionPolicy: LeRobot's DiffusionPolicy executing the CARE-selected prefix, per env."""
+"""CareDiffusionPolicy: LeRobot's DiffusionPolicy executing the CARE-selected prefix, per env.
+
+With ``robustvla.enabled`` its training ``forward`` is RobustVLA's objective (lerobot_care.robustvla).
+"""
 
 import torch
 from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
@@ -6,11 +9,12 @@ from lerobot.policies.utils import populate_queues
 from lerobot.utils.constants import ACTION, OBS_IMAGES
 
 from lerobot_care.care.mixin import CarePolicyMixin
+from lerobot_care.robustvla.mixin import RobustVLAPolicyMixin
 
 from .configuration_care_diffusion import CareDiffusionConfig
 
 
-class CareDiffusionPolicy(CarePolicyMixin, DiffusionPolicy):
+class CareDiffusionPolicy(RobustVLAPolicyMixin, CarePolicyMixin, DiffusionPolicy):
     config_class = CareDiffusionConfig
     name = "diffusion"
 

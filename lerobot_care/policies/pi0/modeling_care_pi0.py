@@ -1,12 +1,16 @@
-"""CarePI0Policy: LeRobot's PI0Policy executing the CARE-selected prefix of each chunk, per env."""
+"""CarePI0Policy: LeRobot's PI0Policy executing the CARE-selected prefix of each chunk, per env.
+
+With ``robustvla.enabled`` its training ``forward`` is RobustVLA's objective (lerobot_care.robustvla).
+"""
 
 from lerobot.policies.pi0.modeling_pi0 import PI0Policy
 
 from lerobot_care.care.mixin import CarePolicyMixin
+from lerobot_care.robustvla.mixin import RobustVLAPolicyMixin
 
 from .configuration_care_pi0 import CarePI0Config
 
 
-class CarePI0Policy(CarePolicyMixin, PI0Policy):
+class CarePI0Policy(RobustVLAPolicyMixin, CarePolicyMixin, PI0Policy):
     config_class = CarePI0Config
     name = "pi0"

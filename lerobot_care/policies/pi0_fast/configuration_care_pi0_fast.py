@@ -1,4 +1,4 @@
-"""CarePI0FastConfig: LeRobot's PI0FastConfig plus the nested ``care`` block, registered as type "pi0_fast"."""
+"""CarePI0FastConfig: LeRobot's PI0FastConfig plus nested ``care`` and ``robustvla``, registered as type "pi0_fast"."""
 
 from dataclasses import dataclass, field
 
@@ -6,8 +6,11 @@ from lerobot.policies.pi0_fast.configuration_pi0_fast import PI0FastConfig
 
 from lerobot_care.care.config import CareConfig
 from lerobot_care.care.policy_config import CarePolicyConfigMixin
+from lerobot_care.robustvla.config import RobustVLAConfig
+from lerobot_care.robustvla.policy_config import RobustVLAConfigMixin
 
 
 @dataclass
-class CarePI0FastConfig(CarePolicyConfigMixin, PI0FastConfig):
+class CarePI0FastConfig(RobustVLAConfigMixin, CarePolicyConfigMixin, PI0FastConfig):
     care: CareConfig = field(default_factory=CareConfig)
+    robustvla: RobustVLAConfig = field(default_factory=RobustVLAConfig)

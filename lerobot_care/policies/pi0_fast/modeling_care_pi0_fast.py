@@ -1,13 +1,17 @@
-"""CarePI0FastPolicy: LeRobot's PI0FastPolicy executing the CARE-selected prefix of each chunk, per env."""
+"""CarePI0FastPolicy: LeRobot's PI0FastPolicy executing the CARE-selected prefix of each chunk, per env.
+
+With ``robustvla.enabled`` its training ``forward`` is RobustVLA's objective (lerobot_care.robustvla).
+"""
 
 from lerobot.policies.pi0_fast.modeling_pi0_fast import PI0FastPolicy
 
 from lerobot_care.care.mixin import CarePolicyMixin
+from lerobot_care.robustvla.mixin import RobustVLAPolicyMixin
 
 from .configuration_care_pi0_fast import CarePI0FastConfig
 
 
-class CarePI0FastPolicy(CarePolicyMixin, PI0FastPolicy):
+class CarePI0FastPolicy(RobustVLAPolicyMixin, CarePolicyMixin, PI0FastPolicy):
     config_class = CarePI0FastConfig
     name = "pi0_fast"
 

@@ -1,12 +1,16 @@
-"""CareSmolVLAPolicy: LeRobot's SmolVLAPolicy executing the CARE-selected prefix of each chunk, per env."""
+"""CareSmolVLAPolicy: LeRobot's SmolVLAPolicy executing the CARE-selected prefix of each chunk, per env.
+
+With ``robustvla.enabled`` its training ``forward`` is RobustVLA's objective (lerobot_care.robustvla).
+"""
 
 from lerobot.policies.smolvla.modeling_smolvla import SmolVLAPolicy
 
 from lerobot_care.care.mixin import CarePolicyMixin
+from lerobot_care.robustvla.mixin import RobustVLAPolicyMixin
 
 from .configuration_care_smolvla import CareSmolVLAConfig
 
 
-class CareSmolVLAPolicy(CarePolicyMixin, SmolVLAPolicy):
+class CareSmolVLAPolicy(RobustVLAPolicyMixin, CarePolicyMixin, SmolVLAPolicy):
     config_class = CareSmolVLAConfig
     name = "smolvla"

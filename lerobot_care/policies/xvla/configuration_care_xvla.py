@@ -1,4 +1,4 @@
-"""CareXVLAConfig: LeRobot's XVLAConfig plus the nested ``care`` block, registered as type "xvla"."""
+"""CareXVLAConfig: LeRobot's XVLAConfig plus nested ``care`` and ``robustvla``, registered as type "xvla"."""
 
 from dataclasses import dataclass, field
 
@@ -6,8 +6,11 @@ from lerobot.policies.xvla.configuration_xvla import XVLAConfig
 
 from lerobot_care.care.config import CareConfig
 from lerobot_care.care.policy_config import CarePolicyConfigMixin
+from lerobot_care.robustvla.config import RobustVLAConfig
+from lerobot_care.robustvla.policy_config import RobustVLAConfigMixin
 
 
 @dataclass
-class CareXVLAConfig(CarePolicyConfigMixin, XVLAConfig):
+class CareXVLAConfig(RobustVLAConfigMixin, CarePolicyConfigMixin, XVLAConfig):
     care: CareConfig = field(default_factory=CareConfig)
+    robustvla: RobustVLAConfig = field(default_factory=RobustVLAConfig)
