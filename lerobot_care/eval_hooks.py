@@ -105,7 +105,7 @@ def annotate_perturbation(summaries: list[dict], corruptor: ObservationCorruptor
             armed_step=sched.armed_step,
             hit_step=hits[0] if hits else None,
             hit_steps=hits,
-            perturbed_lengths=[h for s, h in zip(ep["inference_steps"], ep["execution_lengths"]) if s in hits],
+            perturbed_lengths=[h for s, h in zip(ep["inference_steps"], ep["execution_lengths"], strict=False) if s in hits],
         )
     return summaries
 

@@ -16,7 +16,7 @@ BEST=$(.venv/bin/python - "$OUT/hsweep/$TASK/rows.jsonl" <<'PY'
 import sys
 from lerobot_care.evaluation.records import read_jsonl
 rows = read_jsonl(sys.argv[1])
-sr = {int(m.removeprefix("fixed_h")): sum(r.success for r in rows if r.method == m) for m in {r.method for r in rows}}
+sr = {int(m.removeprefix("fixed_h")): sum(r.success for r in rows if r.method == m) for m in {r.method for r in rows} if m.startswith("fixed_h")}
 print(max(sorted(sr), key=lambda h: (sr[h], h)))  # ties go to the longer H (fewer inferences)
 PY
 )

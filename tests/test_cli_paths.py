@@ -13,6 +13,7 @@ import yaml
 from lerobot.configs import parser
 from lerobot.configs.eval import EvalPipelineConfig
 from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import make_pre_post_processors
 from lerobot.rollout.context import _load_pretrained_policy
 from lerobot.rollout.inference.sync import SyncInferenceEngine
@@ -20,7 +21,6 @@ from lerobot.rollout.inference.sync import SyncInferenceEngine
 import lerobot_care  # noqa: F401
 from lerobot_care.care.config import PAPER_TAU, CareConfig
 from lerobot_care.checkpoints import TINY_ACT, save_checkpoint
-from lerobot.configs.types import FeatureType, PolicyFeature
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT_FEATURES = {

@@ -2,12 +2,12 @@
 a CARE policy really infers on. Real tiny ACT, synthetic observations, no simulator."""
 
 import torch
+from test_policy_care import _make, _observations
 
 from lerobot_care.care.config import CareConfig
 from lerobot_care.eval_hooks import annotate_perturbation
 from lerobot_care.perturbations import get
 from lerobot_care.perturbations.schedule import ObservationCorruptor
-from test_policy_care import _make, _observations
 
 ENDS = [40, 10, 25]  # steps each env of the batch really ran; LeRobot keeps stepping all of them to 40
 

@@ -2,8 +2,7 @@
 value, stay in range, never collapse (also at 0/n and n/n), and narrow with the confidence level."""
 
 import numpy as np
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
 from lerobot_care.evaluation import metrics as M
 

@@ -6,8 +6,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
 from lerobot_care import perturbations as P
 from lerobot_care.perturbations.bounds import (
@@ -304,7 +303,7 @@ def normalize(x: torch.Tensor) -> torch.Tensor:
 def test_blackout_under_imagenet_normalization_gives_normalized_black():
     obs = make_obs(normalize(float_images()))
     out = run("blackout", obs, params={"image_normalization": P.IMAGENET_NORMALIZATION})[CAM]
-    black = torch.tensor([(0 - m) / s for m, s in zip(MEAN, STD)])  # (-2.1179, -2.0357, -1.8044)
+    black = torch.tensor([(0 - m) / s for m, s in zip(MEAN, STD, strict=False)])  # (-2.1179, -2.0357, -1.8044)
     torch.testing.assert_close(out, black.view(1, 3, 1, 1).expand(2, 3, 4, 4), atol=1e-5, rtol=0)
     dl = run("data_loss", obs, params={"image_normalization": P.IMAGENET_NORMALIZATION})
     torch.testing.assert_close(dl[CAM], out)

@@ -89,7 +89,7 @@ def test_telemetry_and_actions_follow_algorithm_1():
     assert records[0].cold_start and records[0].length == 1 and records[0].step == 0
     assert not any(r.cold_start for r in records[1:])
     prev_chunk, prev_len = None, None
-    for rec, nxt in zip(records, records[1:] + [None]):
+    for rec, nxt in zip(records, records[1:] + [None], strict=False):
         chunk = policy.predict_action_chunk(dict(obs[rec.step]))  # ACT is deterministic in eval mode
         if prev_chunk is not None:
             ref = prev_chunk[:, prev_len : prev_len + 6]

@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 import pytest
+from test_metrics import K_A, K_B, cell, clean_cell
 
 from lerobot_care.evaluation import metrics as M
 from lerobot_care.evaluation.records import append_jsonl
@@ -18,7 +19,6 @@ from lerobot_care.evaluation.report import (
     relative_heatmaps,
     render_report,
 )
-from test_metrics import K_A, K_B, cell, clean_cell
 
 PNG = b"\x89PNG\r\n\x1a\n"
 IV = r"\[-?\d+\.\d, -?\d+\.\d\]"  # an interval "[lo, hi]"

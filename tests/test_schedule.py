@@ -2,14 +2,13 @@
 
 import pytest
 import torch
+from test_policy_care import _make, _observations
 
 import lerobot_care  # noqa: F401
 from lerobot_care.care.config import CareConfig
 from lerobot_care.eval_hooks import PerturbationPlan, PerturbedEnvProcessor, annotate_perturbation
 from lerobot_care.perturbations import get
 from lerobot_care.perturbations.schedule import EnvSchedule, ObservationCorruptor, PerturbationConfig
-
-from test_policy_care import _make, _observations
 
 
 def _fire_steps(armed, duration, inference_steps, horizon=40):

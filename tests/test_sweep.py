@@ -66,6 +66,7 @@ def _check_rows(rows, n_methods=2):
 
 
 @pytest.mark.sim
+@pytest.mark.slow
 def test_metaworld_sweep_resumes_after_kill_and_reports(tmp_path):
     ckpt = save_checkpoint(tmp_path / "ckpt", "act", METAWORLD_FEATURES, METAWORLD_ACTION, **TINY_ACT)
     proto = _protocol(tmp_path, {"type": "metaworld", "task": "metaworld-push-v3"}, batch_size=1)

@@ -5,19 +5,18 @@ The fast tests check the runner's key and fingerprint logic on their own; the ``
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 import yaml
 
-import signal
-import time
-
 from lerobot_care.checkpoints import METAWORLD_ACTION, TINY_ACT, TINY_DIFFUSION, save_checkpoint
 from lerobot_care.evaluation.fingerprint import (
-    FingerprintMismatch,
+    FingerprintMismatchError,
     check_rows_match,
     checkpoint_identity,
     diff_components,
@@ -26,7 +25,8 @@ from lerobot_care.evaluation.fingerprint import (
 )
 from lerobot_care.evaluation.protocol import SweepConfig
 from lerobot_care.evaluation.records import EpisodeRecord, append_jsonl, read_jsonl
-from lerobot_care.evaluation.runner import Episode, batches, key_seed, pending_batches, plan_episodes
+from lerobot_care.evaluation.runner import batches, key_seed, pending_batches, plan_episodes
+from lerobot_care.perturbations import get as get_perturbation
 
 BIN = Path(sys.executable).parent
 ROOT = Path(__file__).resolve().parents[1]
@@ -91,7 +91,7 @@ def test_fingerprint_mismatch_names_the_fields_and_touches_nothing(tmp_path):
                         fingerprint=fp_old)
     append_jsonl(tmp_path / "rows.jsonl", [row])
     before = (tmp_path / "rows.jsonl").read_bytes()
-    with pytest.raises(FingerprintMismatch) as err:
+    with pytest.raises(FingerprintMismatchError) as err:
         check_rows_match([row], "care", "m", fp_new, new, tmp_path)
     msg = str(err.value)
     assert "method.policy_config.care.tau: 1.5 -> 1.0" in msg and "protocol.seed: 1000 -> 7" in msg
@@ -148,12 +148,13 @@ def ckpt(tmp_path_factory):
 def reference(tmp_path_factory, ckpt):
     """One sweep at batch size 3, lazy rendering (the defaults)."""
     tmp = tmp_path_factory.mktemp("ref")
-    proc = _sweep(_protocol(tmp), ckpt, tmp / "out")
+    proc = _sweep(_protocol(tmp, batch_size=5), ckpt, tmp / "out")
     assert proc.returncode == 0, proc.stderr[-3000:]
     return tmp, tmp / "out" / "rows.jsonl"
 
 
 @pytest.mark.sim
+@pytest.mark.slow
 def test_rows_do_not_depend_on_batch_size_or_lazy_rendering(tmp_path, ckpt, reference):
     _, rows_ref = reference
     ref = _table(rows_ref)
@@ -162,7 +163,7 @@ def test_rows_do_not_depend_on_batch_size_or_lazy_rendering(tmp_path, ckpt, refe
     assert all(r.fingerprint and r.planned_grid == [0, 8] and r.episodes_per_step == 2 for r in rows)
     assert (rows_ref.parent / "rows.parquet").exists() and (rows_ref.parent / "fingerprints.json").exists()
     # episode-keyed perturbation draws: two episodes of one cell got different random states
-    proc = _sweep(_protocol(tmp_path, batch_size=1), ckpt, tmp_path / "b1")
+    proc = _sweep(_protocol(tmp_path, batch_size=1), ckpt, tmp_path / "b1")  # reference: batch size 5
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert _table(tmp_path / "b1" / "rows.jsonl") == ref
     proc = _sweep(_protocol(tmp_path, lazy_render=False), ckpt, tmp_path / "eager")
@@ -223,3 +224,19 @@ def test_a_killed_stochastic_sweep_resumes_to_identical_rows(tmp_path):
     proc = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert _table(rows_b) == ref
+
+
+def test_each_env_gets_its_own_draw_and_keeps_it_at_any_batch_size():
+    import torch
+
+    from lerobot_care.eval_hooks import PerturbationPlan
+    from lerobot_care.perturbations import metaworld_state_bounds
+
+    obs = lambda n: {"observation.state": torch.zeros(n, 4)}  # noqa: E731
+    keys = [key_seed(1000, "mw/0", "random_state", 15, k) for k in (0, 1, 2)]
+    plan = PerturbationPlan(get_perturbation("random_state"), [0, 0, 0], bounds=metaworld_state_bounds(), seeds=keys)
+    batch3 = plan.corruptor(3)(obs(3), torch.ones(3, dtype=torch.bool))["observation.state"]
+    assert not torch.equal(batch3[0], batch3[1]) and not torch.equal(batch3[1], batch3[2])
+    alone = PerturbationPlan(get_perturbation("random_state"), [0], bounds=metaworld_state_bounds(), seeds=keys[2:])
+    single = alone.corruptor(1)(obs(1), torch.ones(1, dtype=torch.bool))["observation.state"]
+    torch.testing.assert_close(single[0], batch3[2], rtol=0, atol=0)  # episode 2: same draw in slot 2 and alone

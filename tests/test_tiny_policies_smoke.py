@@ -214,11 +214,10 @@ def test_seed_controls_weights():
 
 
 def test_patches_are_restored_after_construction():
-    from transformers import AutoProcessor, AutoTokenizer
-
     import lerobot.policies.pi0.modeling_pi0 as m0
     import lerobot.policies.pi0_fast.modeling_pi0_fast as mf
     from lerobot.policies.pi_gemma import PaliGemmaForConditionalGenerationWithPiGemma, PiGemmaForCausalLM
+    from transformers import AutoProcessor, AutoTokenizer
 
     _build("pi0")
     _build("pi0_fast")

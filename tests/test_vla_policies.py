@@ -22,7 +22,7 @@ from lerobot.policies.factory import get_policy_class
 TYPES = ["pi0", "pi05", "pi0_fast", "smolvla", "xvla", "act", "diffusion"]
 # K that CARE must see: the full chunk, also for pi0_fast whose predict_action_chunk returns only
 # n_action_steps; diffusion's chunk is the n_action_steps window it returns.
-CARE_K = {t: tp.CHUNK_SIZE for t in TYPES} | {"diffusion": tp.N_ACTION_STEPS}
+CARE_K = dict.fromkeys(TYPES, tp.CHUNK_SIZE) | {"diffusion": tp.N_ACTION_STEPS}
 B, STEPS = 2, 14
 
 
@@ -73,7 +73,7 @@ def test_care_off_is_vanilla_and_care_on_runs_with_telemetry(policy_type):
         mine = [r for r in records if r.env == env]
         assert all(1 <= r.length <= h_max and len(r.curve) == h_max for r in mine)
         assert all(not r.cold_start for r in mine[1:])
-        assert all(b.step == a.step + a.length for a, b in zip(mine, mine[1:]))  # prefixes tile the run
+        assert all(b.step == a.step + a.length for a, b in zip(mine, mine[1:], strict=False))  # prefixes tile the run
         assert mine[-1].step + mine[-1].length >= STEPS > mine[-1].step
         assert all(r.policy_time_s > 0 for r in mine)
     # Each warm decision is the rule applied to this env's new chunk and its previous chunk's tail,

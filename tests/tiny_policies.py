@@ -80,7 +80,6 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-
 from lerobot.configs import FeatureType, PolicyFeature, PreTrainedConfig  # noqa: E402
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE  # noqa: E402
 
@@ -109,12 +108,7 @@ TINY_GEMMA = {
 TINY_SIGLIP = dict(hidden_size=32, intermediate_size=64, num_hidden_layers=1, num_attention_heads=2)
 TINY_SIGLIP_TOKENS_PER_SIDE = 4  # patch_size = image_size // 4  ->  16 image tokens per camera
 
-_TASK_WORDS = (
-    "task state action pick up put place push pull lift open close move grasp release insert stack "
-    "turn slide the a an and on in into onto to of from with at it its this that left right top bottom "
-    "front back red blue green yellow black white cube block bowl plate cup mug drawer door box bin "
-    "object objects table robot arm gripper handle button lid"
-).split()
+_TASK_WORDS = ["task", "state", "action", "pick", "up", "put", "place", "push", "pull", "lift", "open", "close", "move", "grasp", "release", "insert", "stack", "turn", "slide", "the", "a", "an", "and", "on", "in", "into", "onto", "to", "of", "from", "with", "at", "it", "its", "this", "that", "left", "right", "top", "bottom", "front", "back", "red", "blue", "green", "yellow", "black", "white", "cube", "block", "bowl", "plate", "cup", "mug", "drawer", "door", "box", "bin", "object", "objects", "table", "robot", "arm", "gripper", "handle", "button", "lid"]
 
 
 # --------------------------------------------------------------------------------------

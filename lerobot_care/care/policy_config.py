@@ -12,8 +12,8 @@ import json
 from pathlib import Path
 
 import draccus
-from lerobot.configs.policies import PreTrainedConfig
 from huggingface_hub.constants import CONFIG_NAME
+from lerobot.configs.policies import PreTrainedConfig
 
 from lerobot_care.care.config import ConfigError
 

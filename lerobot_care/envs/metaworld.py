@@ -20,10 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from lerobot.envs.configs import EnvConfig
-from lerobot.envs.configs import MetaworldEnv as _VanillaMetaworldConfig
-from lerobot.envs.metaworld import MetaworldEnv as _VanillaMetaworldGymEnv
 from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig, MetaworldEnv as _VanillaMetaworldConfig
+from lerobot.envs.metaworld import MetaworldEnv as _VanillaMetaworldGymEnv
 
 DEFAULT_IMAGE_SIZE = 480
 

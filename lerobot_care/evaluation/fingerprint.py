@@ -111,7 +111,7 @@ def save_fingerprint(output_dir: str | Path, fp: str, components: dict[str, Any]
     os.replace(tmp, out / FINGERPRINTS_NAME)
 
 
-class FingerprintMismatch(ValueError):
+class FingerprintMismatchError(ValueError):
     pass
 
 
@@ -128,7 +128,7 @@ def check_rows_match(rows, method: str, model: str, fp: str, components: dict, o
         else:
             lines.append(f"  (no components recorded for {other or 'an empty fingerprint'})")
     rows_path = Path(output_dir) / "rows.jsonl"
-    raise FingerprintMismatch(
+    raise FingerprintMismatchError(
         f"{rows_path} already holds rows of model={model!r} method={method!r} with fingerprint "
         f"{', '.join(repr(o) for o in others)}, but this run's is {fp!r}. Differing fields (old -> new):\n"
         + "\n".join(lines)

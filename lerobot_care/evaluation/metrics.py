@@ -95,9 +95,9 @@ from __future__ import annotations
 
 import math
 import zlib
-from statistics import NormalDist
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from statistics import NormalDist
 from typing import Any
 
 import numpy as np
@@ -496,7 +496,7 @@ def grid_cells(records: Records) -> pd.DataFrame:
         return pd.DataFrame(columns=_CELL_COLUMNS)
     sub = _perturbed(df)
     counts = sub.groupby(list(CELL))["success"].agg(["count", "sum"])
-    have = {key: (int(n), int(s)) for key, n, s in zip(counts.index, counts["count"], counts["sum"])}
+    have = {key: (int(n), int(s)) for key, n, s in zip(counts.index, counts["count"], counts["sum"], strict=False)}
     by_group = dict(tuple(sub.groupby(list(CLEAN_GROUP), sort=True)))
     rows = []
     for key, g in df.groupby(list(CLEAN_GROUP), sort=True):
@@ -509,7 +509,7 @@ def grid_cells(records: Records) -> pd.DataFrame:
         else:  # built by hand: the fullest cell of this (model, method, suite)
             n_planned = int(gp.groupby(["perturbation", "task", "armed_step"]).size().max())
         perts = sorted(gp["perturbation"].unique())
-        present = {t: p for t, p in gp.groupby("task")}
+        present = dict(gp.groupby("task"))
         for task, gt in g.groupby("task", sort=True):
             pt = present.get(task, gp.iloc[:0])
             grid = _planned_steps(gt["planned_grid"]) if "planned_grid" in gt else set()
@@ -542,7 +542,7 @@ def grid_coverage(records: Records) -> pd.DataFrame:
         rows.append([*key, int(g["complete"].sum()), len(g), int(tasks.sum()), len(tasks),
                      int(g["n_episodes"].sum()), int(g["planned_episodes"].sum()),
                      [(t, int(s), int(n), int(p)) for t, s, n, p in
-                      zip(bad["task"], bad["armed_step"], bad["n_episodes"], bad["planned_episodes"])]])
+                      zip(bad["task"], bad["armed_step"], bad["n_episodes"], bad["planned_episodes"], strict=False)]])
     return pd.DataFrame(rows, columns=cols)
 
 
@@ -852,7 +852,7 @@ def execution_length_clean_vs_perturbed(
     for key, g in sub.groupby(list(GROUP), sort=True):
         c = clean[(clean["model"] == key[0]) & (clean["method"] == key[1]) & (clean["suite"] == key[2])]
         pert = list(g["perturbed_lengths"])
-        rest = [clean_lengths(list(e), list(p)) for e, p in zip(g["execution_lengths"], pert)]
+        rest = [clean_lengths(list(e), list(p)) for e, p in zip(g["execution_lengths"], pert, strict=False)]
         conditions = {
             "clean": rest + list(c["execution_lengths"]),
             "perturbed": [p for p in pert if p],  # episodes never hit contribute no perturbed call

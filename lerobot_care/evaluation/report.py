@@ -236,7 +236,7 @@ class Scope:
                  "grid_coverage", "success_rate_curve", "execution_length_clean_vs_perturbed", "cost_summary"]
         frames = [self.clean, self.b10, self.mean, self.drop, self.diffs, self.coverage, self.curve,
                   self.lengths, self.cost]
-        return {name: _json_frame(f) for name, f in zip(names, frames)}
+        return {name: _json_frame(f) for name, f in zip(names, frames, strict=False)}
 
 
 def compute_scope(label: str, frame: pd.DataFrame, single: bool, s: ReportSettings) -> Scope:
@@ -244,7 +244,7 @@ def compute_scope(label: str, frame: pd.DataFrame, single: bool, s: ReportSettin
     grid = dict(boot, allow_partial=s.allow_partial)
     models = _order(frame["model"], _MODEL_ORDER)
     methods = sorted(frame["method"].unique(), key=_method_key)
-    present = set(zip(frame["model"], frame["method"]))
+    present = set(zip(frame["model"], frame["method"], strict=False))
     return Scope(
         label, frame, single, models, methods,
         _order(frame.loc[frame["perturbation"] != CLEAN, "perturbation"], _PERTURBATION_ORDER),
@@ -271,7 +271,7 @@ def _scopes(df: pd.DataFrame) -> list[tuple[str, pd.DataFrame, bool]]:
     for prefix, members in sorted(prefixes.items()):
         if len(members) >= 2:
             label = f"{prefix} (pooled: {', '.join(members)})"
-            out.append((label, M.pool_suites(df, {s: label for s in members}), False))
+            out.append((label, M.pool_suites(df, dict.fromkeys(members, label)), False))
     return out
 
 
@@ -514,7 +514,7 @@ def sr_vs_h_figure(clean: pd.DataFrame, b10: pd.DataFrame, models: Sequence[str]
         ax.errorbar(frame["H"], v, yerr=[np.nan_to_num(lo), np.nan_to_num(hi)], marker="o", capsize=3, label=label,
                     **kw)
 
-    for ax, model in zip(axes.flat, models):
+    for ax, model in zip(axes.flat, models, strict=False):
         plot(ax, clean[clean["model"] == model], "clean SR", color="black")
         mb = b10[b10["model"] == model]
         for pert in _order(mb["perturbation"], _PERTURBATION_ORDER):
@@ -542,7 +542,7 @@ def sr_by_step_figure(curve: pd.DataFrame, pairs: Sequence[tuple[str, str]], per
     cols = min(len(perts), 4)
     rows = math.ceil(len(perts) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.8 * cols, 2.9 * rows), squeeze=False, sharey=True)
-    for ax, p in zip(axes.flat, perts):
+    for ax, p in zip(axes.flat, perts, strict=False):
         for m, me in pairs:
             c = _select(curve, model=m, method=me, perturbation=p).sort_values("armed_step")
             if c.empty:
@@ -595,7 +595,7 @@ def heatmap_panels(timings: Sequence[M.RelativeTiming], relative: bool) -> list[
     for t in timings:
         values = t.relative if relative else t.sr
         hatch = tuple(("///" if z else "xx" if miss else "") if relative else ""
-                      for z, miss in zip(t.clean_zero, t.clean_missing))
+                      for z, miss in zip(t.clean_zero, t.clean_missing, strict=False))
         panels.append(HeatmapPanel(t.model, t.method, t.tasks, values, hatch, _boxes(values)))
     for method in dict.fromkeys(t.method for t in timings):
         group = [p for p in panels if p.method == method]
@@ -610,7 +610,7 @@ def heatmap_panels(timings: Sequence[M.RelativeTiming], relative: bool) -> list[
             warnings.simplefilter("ignore", RuntimeWarning)  # a (task, bin) no model has: stays NaN
             avg = np.nanmean(stack, axis=0)
         hatch = []
-        for i, task in enumerate(tasks):
+        for task in tasks:
             marks = {p.hatch[p.tasks.index(task)] for p in group if task in p.tasks}
             hatch.append("///" if relative and marks == {"///"} else "")
         panels.append(HeatmapPanel("average", method, tasks, avg, tuple(hatch), _boxes(avg)))

@@ -25,6 +25,7 @@ import draccus
 import torch
 from tqdm import tqdm
 
+from lerobot_care.care.config import ConfigError
 from lerobot_care.eval_hooks import (
     PerturbationPlan,
     annotate_perturbation,
@@ -32,14 +33,12 @@ from lerobot_care.eval_hooks import (
     last_corruptor,
     perturbing,
 )
-from lerobot_care.care.config import ConfigError
 from lerobot_care.evaluation.envs import (
     check_perturbation_fits_env,
     check_policy_fits_env,
     make_perturbation,
     state_bounds_for,
 )
-from lerobot_care.evaluation.protocol import SweepConfig, parse_sweep_config
 from lerobot_care.evaluation.fingerprint import (
     NOT_IN_FINGERPRINT,
     check_rows_match,
@@ -48,6 +47,7 @@ from lerobot_care.evaluation.fingerprint import (
     save_fingerprint,
     versions,
 )
+from lerobot_care.evaluation.protocol import SweepConfig, parse_sweep_config
 from lerobot_care.evaluation.records import CLEAN, EpisodeRecord, append_jsonl, read_jsonl, write_parquet
 from lerobot_care.perturbations import get
 
@@ -247,9 +247,14 @@ class SweepRunner:
             max_steps = int(vec_env.call("_max_episode_steps")[0])
             if cfg.max_episode_steps is not None:
                 max_steps = min(max_steps, cfg.max_episode_steps)
-            for method in cfg.methods:
-                grid = self._grid(max_steps, method)
-                plans.append((group, tid, vec_env, f"{group}/{tid}", max_steps, method, grid, plan_episodes(cfg, grid)))
+            # Perturbation-major: every method's clean episodes, then every method's first perturbation,
+            # and so on, so that a sweep stopped part-way holds comparable rows for all methods.
+            per_method = {m: (self._grid(max_steps, m), plan_episodes(cfg, self._grid(max_steps, m))) for m in cfg.methods}
+            for block in [CLEAN, *cfg.perturbations]:
+                for method, (grid, episodes) in per_method.items():
+                    mine = [e for e in episodes if e.perturbation == block]
+                    if mine:
+                        plans.append((group, tid, vec_env, f"{group}/{tid}", max_steps, method, grid, mine))
         total = sum(len(p[-1]) for p in plans)
         found = sum(_key(cfg, p[5], p[3], e) in done for p in plans for e in p[-1])
         bar = tqdm(
@@ -263,7 +268,9 @@ class SweepRunner:
         try:
             for j, (group, tid, vec_env, task, max_steps, method, grid, episodes) in enumerate(plans):
                 vec_env.call("set_wrapper_attr", "_max_episode_steps", max_steps)
-                todo = pending_batches(episodes, cfg.batch_size, lambda e: _key(cfg, method, task, e) in done)
+                todo = pending_batches(
+                    episodes, cfg.batch_size, lambda e, m=method, t=task: _key(cfg, m, t, e) in done
+                )
                 if todo and method not in stacks:
                     stacks[method] = (*self._policy(configs[method]), fps[method])
                 bar.set_postfix_str(f"{method} {task}")

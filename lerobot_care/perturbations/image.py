@@ -32,8 +32,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from lerobot_care.perturbations.bounds import StateBounds
 from lerobot_care.perturbations.base import Transform
+from lerobot_care.perturbations.bounds import StateBounds
 
 IMAGE_PREFIX = "observation.image"  # matches observation.image and observation.images.<cam>
 # lerobot/utils/constants.py IMAGENET_STATS, as X-VLA's env preprocessor applies it.

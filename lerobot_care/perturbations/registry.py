@@ -11,10 +11,16 @@ import torch
 from lerobot_care.care.config import ConfigError
 from lerobot_care.perturbations.base import Transform
 from lerobot_care.perturbations.bounds import StateBounds
-from lerobot_care.perturbations.image import Blackout, MotionBlur, Normalization, Overexposure, PacketLoss
-from lerobot_care.perturbations.image import _check_normalization, image_keys
+from lerobot_care.perturbations.image import (
+    Blackout,
+    MotionBlur,
+    Normalization,
+    Overexposure,
+    PacketLoss,
+    _check_normalization,
+    image_keys,
+)
 from lerobot_care.perturbations.state import RandomState, StateSpike, ZeroFill, state_of
-
 
 # A one-step observation corruption: pure, seeded only by ``generator``, returning a new dict.
 Perturbation = Transform

@@ -1,25 +1,11 @@
-# The project's own result: a small ACT trained here on one Meta-World task from scripted-expert
-# demonstrations (scripts/train_metaworld_act.sh), evaluated with the paper's Meta-World settings
-# (Appendix "Experiments on Meta-World"): 300-step episodes, every vanilla inference step is an
-# intervention step, 10 episodes per step, motion blur / random state / data loss, paired seeds.
-# Renders at 128x128 without shadows, as the training demonstrations were recorded.
+# The one-step perturbation protocol for the project's ACT (settings in metaworld_act_base.yaml).
+# Methods: vanilla at the paper's H = 15, vanilla at the best clean H of the H sweep, and CARE with the
+# paper's Meta-World settings. A fixed-H method whose H divides 15 is swept on the H = 15 grid (every
+# grid step is one of its inference steps); scripts/run_metaworld_experiment.sh adds it per task.
 #   lerobot-care-sweep --config_path=configs/eval/ours/metaworld_act.yaml --env.task=push-v3 \
-#     --policy_path=<act checkpoint for push-v3> --output_dir=results/metaworld_act/push-v3
-include: ../base.yaml
-suite: metaworld_ours
-model: act
-max_episode_steps: 300
-perturbations: [motion_blur, random_state, data_loss]
-episodes_per_step: 10
-clean_episodes: 10
-batch_size: 10
-seed: 1000  # demonstrations used seeds 0..~60: evaluation seeds are held out
-execution_length: 15
-env:
-  type: metaworld
-  task: push-v3
-  image_size: 128
-  shadows: false
+#     --policy_path=<act checkpoint for push-v3> --output_dir=results/metaworld_act/protocol/push-v3
+include: metaworld_act_base.yaml
+grid: [0, 15, 30, 45, 60, 75, 90, 105, 120, 135, 150, 165, 180, 195, 210, 225, 240, 255, 270, 285]
 methods:
   vanilla_h15: ["--n_action_steps=15"]
   care: ["--n_action_steps=15", "--care.tau=1.5", "--care.gamma=0.85", "--care.max_length=15", "--care.init_length=1"]
