@@ -93,7 +93,7 @@ def truth_bottom10(step_p: np.ndarray, fraction: float = 0.10) -> float:
 
 def bottom10_replicates(k: np.ndarray, n: np.ndarray, n_boot: int, rng, fraction: float = 0.10) -> M.Replicates:
     """k, n: (tasks, steps) counts."""
-    return M.bottom_k_replicates(list(zip(k, n)), fraction, n_boot, rng)
+    return M.bottom_k_replicates(list(zip(k, n, strict=False)), fraction, n_boot, rng)
 
 
 def before_bottom10(k: np.ndarray, n: np.ndarray, n_boot: int, rng, confidence: float, fraction: float = 0.10):

@@ -5,7 +5,7 @@ import torch
 from test_policy_care import _make, _observations
 
 from lerobot_care.care.config import CareConfig
-from lerobot_care.eval_hooks import annotate_perturbation
+from lerobot_care.evaluation.perturbing import annotate_perturbation
 from lerobot_care.perturbations import get
 from lerobot_care.perturbations.schedule import ObservationCorruptor
 

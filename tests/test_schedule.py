@@ -6,7 +6,7 @@ from test_policy_care import _make, _observations
 
 import lerobot_care  # noqa: F401
 from lerobot_care.care.config import CareConfig
-from lerobot_care.eval_hooks import PerturbationPlan, PerturbedEnvProcessor, annotate_perturbation
+from lerobot_care.evaluation.perturbing import PerturbationPlan, PerturbedEnvProcessor, annotate_perturbation
 from lerobot_care.perturbations import get
 from lerobot_care.perturbations.schedule import EnvSchedule, ObservationCorruptor, PerturbationConfig
 

@@ -229,7 +229,7 @@ def test_a_killed_stochastic_sweep_resumes_to_identical_rows(tmp_path):
 def test_each_env_gets_its_own_draw_and_keeps_it_at_any_batch_size():
     import torch
 
-    from lerobot_care.eval_hooks import PerturbationPlan
+    from lerobot_care.evaluation.perturbing import PerturbationPlan
     from lerobot_care.perturbations import metaworld_state_bounds
 
     obs = lambda n: {"observation.state": torch.zeros(n, 4)}  # noqa: E731

@@ -3,7 +3,7 @@
 The stock ``lerobot-eval`` parser rejects unknown top-level flags, so this thin entry point extends
 its config with ``perturbation: PerturbationConfig`` and then runs LeRobot's own ``eval_main``
 unchanged; the corruption is injected between the env preprocessor and the policy preprocessor by
-``lerobot_care.eval_hooks``. Example::
+``lerobot_care.evaluation.perturbing``. Example::
 
     lerobot-care-eval --policy.path=<ckpt> --env.type=metaworld --env.task=metaworld-push-v3 \\
         --policy.care.tau=1.5 --perturbation.type=data_loss --perturbation.step=30 --perturbation.duration=1
@@ -19,13 +19,13 @@ from dataclasses import dataclass, field
 from lerobot.configs import parser
 from lerobot.configs.eval import EvalPipelineConfig
 
-from lerobot_care.eval_hooks import PerturbationPlan, perturbing
 from lerobot_care.evaluation.envs import (
     check_perturbation_fits_env,
     check_policy_fits_env,
     make_perturbation,
     state_bounds_for,
 )
+from lerobot_care.evaluation.perturbing import PerturbationPlan, perturbing
 from lerobot_care.perturbations import get
 from lerobot_care.perturbations.schedule import PerturbationConfig
 

@@ -509,7 +509,7 @@ def grid_cells(records: Records) -> pd.DataFrame:
         else:  # built by hand: the fullest cell of this (model, method, suite)
             n_planned = int(gp.groupby(["perturbation", "task", "armed_step"]).size().max())
         perts = sorted(gp["perturbation"].unique())
-        present = dict(gp.groupby("task"))
+        present = {t: p for t, p in gp.groupby("task")}  # noqa: C416 (a local shadows dict)
         for task, gt in g.groupby("task", sort=True):
             pt = present.get(task, gp.iloc[:0])
             grid = _planned_steps(gt["planned_grid"]) if "planned_grid" in gt else set()

@@ -26,13 +26,6 @@ import torch
 from tqdm import tqdm
 
 from lerobot_care.care.config import ConfigError
-from lerobot_care.eval_hooks import (
-    PerturbationPlan,
-    annotate_perturbation,
-    episode_lengths,
-    last_corruptor,
-    perturbing,
-)
 from lerobot_care.evaluation.envs import (
     check_perturbation_fits_env,
     check_policy_fits_env,
@@ -46,6 +39,13 @@ from lerobot_care.evaluation.fingerprint import (
     digest,
     save_fingerprint,
     versions,
+)
+from lerobot_care.evaluation.perturbing import (
+    PerturbationPlan,
+    annotate_perturbation,
+    episode_lengths,
+    last_corruptor,
+    perturbing,
 )
 from lerobot_care.evaluation.protocol import SweepConfig, parse_sweep_config
 from lerobot_care.evaluation.records import CLEAN, EpisodeRecord, append_jsonl, read_jsonl, write_parquet
