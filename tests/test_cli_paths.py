@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from conftest import make_random_dataset
 from lerobot.configs import parser
 from lerobot.configs.eval import EvalPipelineConfig
 from lerobot.configs.policies import PreTrainedConfig
@@ -57,27 +58,8 @@ def test_rollout_sync_engine_runs_care_per_tick(tmp_path):
 
 
 def _make_dataset(root: Path):
-    from lerobot.datasets import LeRobotDataset
-
-    features = {
-        "observation.state": {"dtype": "float32", "shape": (6,), "names": JOINTS},
-        "observation.images.front": {"dtype": "image", "shape": (48, 64, 3), "names": ["height", "width", "channels"]},
-        "action": {"dtype": "float32", "shape": (6,), "names": JOINTS},
-    }
-    ds = LeRobotDataset.create(repo_id="local/care_train", fps=10, features=features, root=root, use_videos=False)
-    rng = np.random.default_rng(0)
-    for _ in range(2):
-        for _ in range(30):
-            ds.add_frame(
-                {
-                    "observation.state": rng.normal(size=6).astype(np.float32),
-                    "observation.images.front": rng.integers(0, 255, size=(48, 64, 3), dtype=np.uint8),
-                    "action": rng.normal(size=6).astype(np.float32),
-                    "task": "pick",
-                }
-            )
-        ds.save_episode()
-    ds.finalize()
+    make_random_dataset(root, "local/care_train", dim=6, image_key="observation.images.front", image_shape=(48, 64, 3),
+                        frames=30, names=JOINTS, task="pick")
 
 
 @pytest.mark.slow

@@ -13,8 +13,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
+from conftest import make_random_dataset
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.factory import get_policy_class
 
@@ -30,27 +30,8 @@ ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
 
 
 def _make_dataset(root: Path) -> None:
-    from lerobot.datasets import LeRobotDataset
-
-    features = {
-        "observation.state": {"dtype": "float32", "shape": (4,), "names": JOINTS},
-        "observation.images.top": {"dtype": "image", "shape": (32, 40, 3), "names": ["height", "width", "channels"]},
-        "action": {"dtype": "float32", "shape": (4,), "names": JOINTS},
-    }
-    ds = LeRobotDataset.create(repo_id="local/robustvla", fps=10, features=features, root=root, use_videos=False)
-    rng = np.random.default_rng(0)
-    for _ in range(2):
-        for _ in range(24):
-            ds.add_frame(
-                {
-                    "observation.state": rng.normal(size=4).astype(np.float32),
-                    "observation.images.top": rng.integers(0, 255, size=(32, 40, 3), dtype=np.uint8),
-                    "action": rng.normal(size=4).astype(np.float32),
-                    "task": "push",
-                }
-            )
-        ds.save_episode()
-    ds.finalize()
+    make_random_dataset(root, "local/robustvla", dim=4, image_key="observation.images.top", image_shape=(32, 40, 3),
+                        frames=24, names=JOINTS, task="push")
 
 
 def _train(*args, timeout=300):

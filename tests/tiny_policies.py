@@ -627,23 +627,10 @@ def _tiny_kwargs(policy_type: str) -> dict[str, Any]:
             latent_dim=8,
         )
     if policy_type == "diffusion":
-        return dict(
-            common,
-            n_obs_steps=2,
-            horizon=CHUNK_SIZE,
-            n_action_steps=N_ACTION_STEPS,
-            vision_backbone="resnet18",
-            pretrained_backbone_weights=None,
-            crop_shape=None,
-            use_group_norm=True,
-            spatial_softmax_num_keypoints=4,
-            down_dims=(16, 32),
-            kernel_size=3,
-            n_groups=4,
-            diffusion_step_embed_dim=16,
-            num_train_timesteps=100,
-            num_inference_steps=2,
-        )
+        from lerobot_care.checkpoints import TINY_DIFFUSION
+
+        return dict(common, **{**TINY_DIFFUSION, "horizon": CHUNK_SIZE, "n_action_steps": N_ACTION_STEPS,
+                               "num_inference_steps": 2})
     raise ValueError(policy_type)
 
 
