@@ -1,11 +1,12 @@
 """Builds small real LeRobot checkpoints on disk (random weights, synthetic stats), fully offline.
 
-Used by the smoke run and the tests: until the project ships a trained policy, these stand in
-for a checkpoint directory with the layout lerobot-eval expects.
+Used by the tests: they stand in for a checkpoint directory with the layout lerobot-eval expects.
+The project's trained policy ships in ``lerobot_care.assets``.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -93,19 +94,29 @@ def save_checkpoint(directory: Path, policy_type: str, features, action, seed: i
     return directory
 
 
-def main() -> None:
-    import argparse
+@dataclass
+class RandomCheckpointConfig:
+    output_dir: str = "outputs/random_act"  # where to save the checkpoint
+    env: str = "metaworld"  # metaworld | libero: which env's features the policy takes
+    seed: int = 0
 
-    parser = argparse.ArgumentParser(description="Save a random-weight ACT checkpoint for smoke runs.")
-    parser.add_argument("output_dir", type=Path)
-    parser.add_argument("--env", choices=["metaworld", "libero"], default="metaworld")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
+    def __post_init__(self) -> None:
+        if self.env not in ("metaworld", "libero"):
+            raise ValueError(f"env must be 'metaworld' or 'libero', got {self.env!r}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m lerobot_care.checkpoints --output_dir=DIR --env=metaworld``: a random-weight tiny ACT."""
+    import sys
+
+    import draccus
+
+    cfg = draccus.parse(RandomCheckpointConfig, args=list(sys.argv[1:] if argv is None else argv))
     features, action = (
-        (METAWORLD_FEATURES, METAWORLD_ACTION) if args.env == "metaworld" else (LIBERO_FEATURES, LIBERO_ACTION)
+        (METAWORLD_FEATURES, METAWORLD_ACTION) if cfg.env == "metaworld" else (LIBERO_FEATURES, LIBERO_ACTION)
     )
-    save_checkpoint(args.output_dir, "act", features, action, seed=args.seed, **TINY_ACT)
-    print(f"saved random-weight ACT checkpoint for {args.env} to {args.output_dir}")
+    save_checkpoint(Path(cfg.output_dir), "act", features, action, seed=cfg.seed, **TINY_ACT)
+    print(f"saved random-weight ACT checkpoint for {cfg.env} to {cfg.output_dir}")
 
 
 if __name__ == "__main__":
