@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> None:
 
     policy = cfg.policy_path or str(assets.path())
     print(f"[lerobot-care-demo] REDUCED protocol ({cfg.protocol}): Vanilla H=15 vs CARE (tau 1.5) on Meta-World "
-          f"push-v3, data loss at steps 0-75, 5 episodes per step + 10 clean; policy: {policy}", flush=True)
+          f"push-v3, data loss at steps 0-75, 10 episodes per step + 10 clean; policy: {policy}", flush=True)
     start = time.perf_counter()
     with exit_on_config_error("lerobot-care-demo"):
         sweep = parse_sweep_config(cfg.protocol, [f"--policy_path={policy}", f"--output_dir={cfg.output_dir}"])
