@@ -1,7 +1,8 @@
 """lerobot-care-demo's on-screen table, from hand-made rows (the demo itself is a real sweep)."""
 
-from lerobot_care.demo import comparison_table
 from test_metrics import cell, clean_cell
+
+from lerobot_care.demo import comparison_table
 
 
 def test_comparison_table_shows_both_methods_and_the_paired_difference():
