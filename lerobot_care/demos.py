@@ -22,6 +22,7 @@ protocols use seeds from 1000 on, so they are held out.
 
 from __future__ import annotations
 
+import json
 import logging
 import shutil
 import sys
@@ -148,7 +149,7 @@ def record(cfg: RecordDemosConfig, progress: bool = True) -> dict:
         "image_size": cfg.image_size, "shadows": cfg.shadows, "noise_fraction": cfg.noise_fraction,
         "noise_std": cfg.noise_std,
     }
-    (root / "meta" / "care_demos.json").write_text(__import__("json").dumps(summary, indent=2))
+    (root / "meta" / "care_demos.json").write_text(json.dumps(summary, indent=2))
     return summary
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from lerobot.configs.types import FeatureType, PolicyFeature
 
 from lerobot_care.checkpoints import METAWORLD_ACTION, TINY_ACT, TINY_DIFFUSION, save_checkpoint
 from lerobot_care.evaluation.fingerprint import (
@@ -33,12 +34,8 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "HF_HUB_OFFLINE": "1"}
 SIZE = 64
 FEATURES_64 = {
-    "observation.image": __import__("lerobot.configs.types", fromlist=["PolicyFeature"]).PolicyFeature(
-        __import__("lerobot.configs.types", fromlist=["FeatureType"]).FeatureType.VISUAL, (3, SIZE, SIZE)
-    ),
-    "observation.state": __import__("lerobot.configs.types", fromlist=["PolicyFeature"]).PolicyFeature(
-        __import__("lerobot.configs.types", fromlist=["FeatureType"]).FeatureType.STATE, (4,)
-    ),
+    "observation.image": PolicyFeature(FeatureType.VISUAL, (3, SIZE, SIZE)),
+    "observation.state": PolicyFeature(FeatureType.STATE, (4,)),
 }
 DETERMINISTIC = ("success", "steps", "n_inferences", "execution_lengths", "hit_step", "perturbed_lengths",
                  "seed", "init_state_index", "fingerprint", "planned_grid")

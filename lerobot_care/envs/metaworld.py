@@ -149,8 +149,3 @@ def install() -> None:
 
     EnvConfig.get_choice_name = classmethod(get_choice_name)
     _INSTALLED = True
-
-
-def gym_envs(vec_env) -> list:
-    """The unwrapped sub-envs of a synchronous vector env (empty for async envs)."""
-    return [e.unwrapped for e in getattr(vec_env, "envs", [])]

@@ -161,13 +161,9 @@ class SweepRunner:
     def __init__(self, cfg: SweepConfig) -> None:
         self.cfg = cfg
         self.rows_path = Path(cfg.output_dir) / "rows.jsonl"
-        self.bounds = state_bounds_for(cfg.env)
         for p in cfg.perturbations:
             check_perturbation_fits_env(get(p), cfg.env)
         self._checkpoint_id = None
-
-    def _grid(self, max_steps: int, method: str) -> list[int]:
-        return self.cfg.grid_for(max_steps, method)
 
     def policy_config(self, method: str):
         """The method's resolved policy config (checkpoint config + sidecar + the method's flags)."""
@@ -201,7 +197,8 @@ class SweepRunner:
             preprocessor_overrides={"device_processor": {"device": self.cfg.policy_device}},
         )
         env_pre, env_post = make_env_pre_post_processors(env_cfg=self.cfg.env, policy_cfg=policy_cfg)
-        return policy, pre, post, env_pre, env_post, policy_cfg
+        bounds = state_bounds_for(self.cfg.env, policy_cfg)  # X-VLA perturbs its own 20-dim state
+        return policy, pre, post, env_pre, env_post, policy_cfg, bounds
 
     def fingerprint_components(self, method: str, policy_cfg) -> dict:
         from lerobot.configs.policies import PreTrainedConfig
@@ -249,9 +246,10 @@ class SweepRunner:
                 max_steps = min(max_steps, cfg.max_episode_steps)
             # Perturbation-major: every method's clean episodes, then every method's first perturbation,
             # and so on, so that a sweep stopped part-way holds comparable rows for all methods.
-            per_method = {m: (self._grid(max_steps, m), plan_episodes(cfg, self._grid(max_steps, m))) for m in cfg.methods}
+            grids = {m: cfg.grid_for(max_steps, m) for m in cfg.methods}
             for block in [CLEAN, *cfg.perturbations]:
-                for method, (grid, episodes) in per_method.items():
+                for method, grid in grids.items():
+                    episodes = plan_episodes(cfg, grid)
                     mine = [e for e in episodes if e.perturbation == block]
                     if mine:
                         plans.append((group, tid, vec_env, f"{group}/{tid}", max_steps, method, grid, mine))
@@ -292,9 +290,8 @@ class SweepRunner:
     def _run_batch(self, stack, method, task, group, tid, vec_env, batch, max_steps, grid) -> list[EpisodeRecord]:
         from lerobot.scripts import lerobot_eval
 
-        policy, pre, post, env_pre, env_post, policy_cfg, fp = stack
+        policy, pre, post, env_pre, env_post, policy_cfg, bounds, fp = stack
         cfg, n = self.cfg, vec_env.num_envs
-        bounds = state_bounds_for(cfg.env, policy_cfg)
         # Pad to the batch size with copies of the first episode; their results are dropped.
         padded = batch + [batch[0]] * (n - len(batch))
         seeds = [cfg.seed + e.index for e in padded]
@@ -364,7 +361,7 @@ def check_render_matches_policy(env_cfg, policy_cfg) -> None:
         return
     for key, ft in (policy_cfg.input_features or {}).items():
         if ft.type.name == "VISUAL" and tuple(ft.shape[-2:]) != (size, size):
-            raise ValueError(
+            raise ConfigError(
                 f"env.image_size={size} renders {size}x{size} images, but the checkpoint's input feature "
                 f"{key!r} has shape {tuple(ft.shape)}; set --env.image_size={ft.shape[-1]}"
             )
