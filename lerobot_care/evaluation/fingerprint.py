@@ -22,8 +22,11 @@ from typing import Any
 FINGERPRINTS_NAME = "fingerprints.json"
 # Protocol fields that cannot change a row: where rows go, how many envs share a batch (rows are
 # keyed by episode, tested batch-size independent for deterministic policies), smoke-run task limits,
-# and lazy rendering (tested to give identical rows).
-NOT_IN_FINGERPRINT = ("output_dir", "batch_size", "max_tasks", "policy_path", "methods", "lazy_render")
+# lazy rendering and forking (both tested to give identical rows), and where the work runs.
+NOT_IN_FINGERPRINT = (
+    "output_dir", "batch_size", "max_tasks", "policy_path", "methods", "lazy_render", "fork", "executor", "workers",
+    "ray",
+)
 _HASHED_SUFFIXES = (".json", ".safetensors", ".bin", ".pt", ".model", ".txt")
 
 

@@ -27,6 +27,12 @@ PROTOCOL_VERSION = 1
 
 
 @dataclass
+class RayOptions:
+    address: str | None = None  # "auto" or host:port of a running cluster; unset: start a local one
+    num_cpus: int | None = None  # CPUs of the local cluster started without an address (default: workers)
+
+
+@dataclass
 class SweepConfig:
     env: EnvConfig  # LeRobot env config, e.g. {type: libero, task: libero_goal}
     policy_path: str | None = None  # checkpoint dir or Hub id (--policy_path=...)
@@ -59,6 +65,15 @@ class SweepConfig:
     # Render a sub-env's cameras only at steps where its policy will read them (Meta-World). Rows are
     # identical to eager rendering (tested); false renders every step as LeRobot's env does.
     lazy_render: bool = True
+    # Run each (perturbation, episodes) group's clean episodes once and continue every grid cell from
+    # a snapshot taken at its armed step, instead of replaying the clean prefix from reset (rows are
+    # identical, tested; lerobot_care.evaluation.forking). false replays, as stock lerobot-eval would.
+    fork: bool = True
+    # where the work runs (lerobot_care.evaluation.executors): local with N worker processes (1: this
+    # process), or ray, over a Ray cluster's actors; rows are the same either way
+    executor: str = "local"
+    workers: int = 1
+    ray: RayOptions = field(default_factory=lambda: RayOptions())
     version: int = PROTOCOL_VERSION
 
     def __post_init__(self) -> None:
@@ -98,6 +113,15 @@ class SweepConfig:
                         f"{flag}, so it infers only at multiples of {n}; drop the explicit "
                         f"grid (that method then gets {{0, {n}, {2 * n}, ...}}) or use multiples of {n}"
                     )
+        from lerobot_care.evaluation.executors import check_executor
+
+        check_executor(self.executor, self.workers)
+        if not isinstance(self.fork, bool):
+            raise ConfigError(f"fork must be true or false, got {self.fork!r}")
+        if self.fork and self.perturbations:
+            from lerobot_care.evaluation.forking import check_forkable_env
+
+            check_forkable_env(self.env)
         if self.version != PROTOCOL_VERSION:
             raise ConfigError(f"protocol version {self.version!r} is not supported (expected {PROTOCOL_VERSION})")
 

@@ -20,6 +20,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import draccus
 import torch
@@ -80,21 +81,32 @@ def key_seed(*parts) -> int:
     return int.from_bytes(hashlib.sha256(blob).digest()[:4], "big") & 0x7FFFFFFF
 
 
-def batches(episodes: list[Episode], size: int) -> list[list[Episode]]:
-    """Group the *planned* episodes by perturbation (one corruptor per rollout) into batches of <= size.
+def batches(episodes: list[Episode], size: int, split_steps: bool = False) -> list[list[Episode]]:
+    """Group the *planned* episodes by perturbation (one corruptor per rollout) into batches of <= size;
+    with ``split_steps``, also by armed step, so that a batch holds episodes 0..k of one grid cell,
+    as a forked batch does (a stochastic policy's rows depend on their batch mates).
 
     Batches are formed over the whole plan, not over what is pending, so a resumed sweep re-forms
     exactly the batches of an uninterrupted one (rows are appended a whole batch at a time)."""
     out = []
-    for p in dict.fromkeys(e.perturbation for e in episodes):
-        same = [e for e in episodes if e.perturbation == p]
+    by = (lambda e: (e.perturbation, e.armed_step)) if split_steps else (lambda e: e.perturbation)
+    for group in dict.fromkeys(by(e) for e in episodes):
+        same = [e for e in episodes if by(e) == group]
         out += [same[i : i + size] for i in range(0, len(same), size)]
     return out
 
 
-def pending_batches(episodes: list[Episode], size: int, is_done) -> list[list[Episode]]:
+def pending_batches(episodes: list[Episode], size: int, is_done, split_steps: bool = False) -> list[list[Episode]]:
     """The planned batches that still hold an episode not done (``is_done(episode) -> bool``)."""
-    return [b for b in batches(episodes, size) if not all(is_done(e) for e in b)]
+    return [b for b in batches(episodes, size, split_steps) if not all(is_done(e) for e in b)]
+
+
+def fork_groups(batch_list: list[list[Episode]]) -> list[list[list[Episode]]]:
+    """Batches that share a clean prefix (the same episode indices, in one perturbation), in order."""
+    groups: dict[tuple, list] = {}
+    for b in batch_list:
+        groups.setdefault((b[0].perturbation, tuple(e.index for e in b)), []).append(b)
+    return list(groups.values())
 
 
 def _libero_envs(vec_env) -> list:
@@ -139,13 +151,14 @@ class LazyRender:
     observation of the coming step. Only envs whose next ``select_action`` call infers a chunk
     render (``care_will_infer``); the others reuse their previous frame, which no policy reads."""
 
-    def __init__(self, inner, policy, sub_envs: list) -> None:
-        self.inner, self.policy, self.sub_envs = inner, policy, sub_envs
+    def __init__(self, inner, policy, vec_env) -> None:
+        self.inner, self.policy, self.vec_env = inner, policy, vec_env
 
     def __call__(self, transition):
         out = self.inner(transition)
-        will = self.policy.care_will_infer(len(self.sub_envs)).tolist()
-        for env, infers in zip(self.sub_envs, will, strict=True):
+        subs = lazy_render_envs(self.vec_env)  # looked up per step: restoring a fork replaces them
+        will = self.policy.care_will_infer(len(subs)).tolist()
+        for env, infers in zip(subs, will, strict=True):
             env.render_next = bool(infers)
         return out
 
@@ -187,6 +200,194 @@ class SweepRunner:
             )
         return policy_cfg
 
+    def fingerprint_components(self, method: str, policy_cfg) -> dict:
+        from lerobot.configs.policies import PreTrainedConfig
+
+        protocol = draccus.encode(self.cfg)
+        for name in NOT_IN_FINGERPRINT:
+            protocol.pop(name, None)
+        resolved = draccus.encode(policy_cfg, PreTrainedConfig)
+        resolved.pop("pretrained_path", None)  # the checkpoint's identity is hashed below
+        drop_later_defaults(protocol, resolved)
+        if self._checkpoint_id is None:
+            self._checkpoint_id = checkpoint_identity(self.cfg.policy_path)
+        comps = {
+            "protocol": protocol,
+            "method": {"name": method, "flags": list(self.cfg.methods[method]), "policy_config": resolved},
+            "checkpoint": self._checkpoint_id,
+            "env_render": getattr(self.cfg.env, "render_options", None),
+            "versions": versions(),
+        }
+        if policy_cfg.type not in DETERMINISTIC_TYPES:
+            # how a stochastic policy's noise is seeded (see UnitWorker._setup_batch); rows of the earlier
+            # scheme (keyed by the batch's first grid cell) do not resume into this one
+            comps["policy_noise"] = "task and first episode index of the batch"
+        return comps
+
+    def run(self, progress: bool = True) -> int:
+        """Runs every pending episode; returns the number of rows written."""
+        from lerobot.utils.utils import inside_slurm
+
+        from lerobot_care.evaluation.executors import Unit, run_units
+
+        cfg = self.cfg
+        self._locks = lock_methods(cfg.output_dir, list(cfg.methods))
+        existing = read_jsonl(self.rows_path) if self.rows_path.exists() else []
+        done = {r.key for r in existing}
+        # Fingerprint every method first: rows of a changed protocol are never resumed into.
+        configs, fps = {}, {}
+        for method in cfg.methods:
+            configs[method] = self.policy_config(method)
+            comps = self.fingerprint_components(method, configs[method])
+            fps[method] = digest(comps)
+            check_rows_match(existing, method, cfg.model, fps[method], comps, cfg.output_dir)
+            save_fingerprint(cfg.output_dir, fps[method], comps)
+        worker = UnitWorker(cfg, fps)
+        tasks = worker.tasks
+        groups: list[tuple[str, int, list]] = []  # (method, task position, batches sharing a unit)
+        total = found = 0
+        for i, (group, tid, _vec, max_steps) in enumerate(tasks):
+            task = f"{group}/{tid}"
+            # Perturbation-major: every method's clean episodes, then every method's first perturbation,
+            # and so on, so that a sweep stopped part-way holds comparable rows for all methods.
+            for block in [CLEAN, *cfg.perturbations]:
+                for method in cfg.methods:
+                    mine = [e for e in plan_episodes(cfg, cfg.grid_for(max_steps, method)) if e.perturbation == block]
+                    total += len(mine)
+                    found += sum(_key(cfg, method, task, e) in done for e in mine)
+                    todo = pending_batches(
+                        mine, cfg.batch_size, lambda e, m=method, t=task: _key(cfg, m, t, e) in done,
+                        split_steps(cfg, configs[method]),
+                    )
+                    if not todo:
+                        continue
+                    if cfg.fork and block != CLEAN:
+                        groups += [(method, i, g, True) for g in fork_groups(todo)]
+                    else:
+                        groups.append((method, i, todo, False))
+        units = [
+            Unit(method, i, tuple(tuple(b) for b in part), forked)
+            for method, i, batch_list, forked in groups
+            for part in _slices(batch_list, unit_slices(cfg, len(groups), len(batch_list)))
+        ]
+        bar = tqdm(
+            total=total, initial=found, desc=f"lerobot-care-sweep {cfg.model}", unit="ep",
+            disable=not progress or inside_slurm(), dynamic_ncols=True,
+        )
+        if progress and found:
+            logger.info("resuming: %d of %d planned episodes found in %s", found, total, self.rows_path)
+        written = 0
+
+        def emit(rows):
+            nonlocal written
+            rows = [r for r in rows if r.key not in done]  # one writer; a re-run unit adds nothing twice
+            written += append_jsonl(self.rows_path, rows)
+            done.update(r.key for r in rows)
+            bar.update(len(rows))
+            if rows:
+                bar.set_postfix_str(f"{rows[-1].method} {rows[-1].task}")
+
+        try:
+            if cfg.executor == "local" and cfg.workers == 1:
+                run_units(cfg, fps, units, emit, lambda: worker)
+            else:
+                worker.close()  # the workers build their own envs
+                run_units(cfg, fps, units, emit, None)
+        finally:
+            bar.close()
+            worker.close()
+        if written:
+            write_parquet(self.rows_path)
+        return written
+
+
+def split_steps(cfg: SweepConfig, policy_cfg) -> bool:
+    """Whether batches stop at grid-step boundaries: always when forking, and for a stochastic
+    policy, whose rows depend on their batch mates (the forked batches must be the same)."""
+    return cfg.fork or policy_cfg.type not in DETERMINISTIC_TYPES
+
+
+def unit_slices(cfg: SweepConfig, n_groups: int, n_batches: int) -> int:
+    """Into how many units one group of batches is cut: whole in one process; for N workers, so that
+    there are about four units per worker (a forked slice replays its prefix up to its last step)."""
+    if cfg.executor == "local" and cfg.workers == 1:
+        return 1
+    return max(1, min(n_batches, -(-4 * cfg.workers // max(1, n_groups))))
+
+
+def _slices(items: list, n: int) -> list[list]:
+    size = -(-len(items) // n)
+    return [items[i : i + size] for i in range(0, len(items), size)]
+
+
+class UnitWorker:
+    """Runs units of one protocol (``executors.Unit``): builds the protocol's envs and each method's
+    policy once and keeps them. The driver's planning and every executor's workers use this class."""
+
+    def __init__(self, cfg: SweepConfig, fingerprints: dict[str, str]) -> None:
+        self.cfg, self.fingerprints = cfg, fingerprints
+        self.runner = SweepRunner(cfg)
+        self._configs: dict[str, Any] = {}
+        self._stacks: dict[str, tuple] = {}  # one policy per method, built on first use
+        self._envs = None
+        self._open: int | None = None  # the task whose simulators are open
+        self.tasks = self._make_tasks()
+
+    def _make_tasks(self) -> list[tuple]:
+        from lerobot.envs.factory import make_env
+
+        cfg = self.cfg
+        self._envs = make_env(cfg.env, n_envs=cfg.batch_size, use_async_envs=False)
+        tasks = [(g, tid, vec) for g, group in self._envs.items() for tid, vec in group.items()]
+        if cfg.max_tasks is not None:
+            tasks = tasks[: cfg.max_tasks]
+        out = []
+        for group, tid, vec_env in tasks:
+            max_steps = int(vec_env.call("_max_episode_steps")[0])
+            if cfg.max_episode_steps is not None:
+                max_steps = min(max_steps, cfg.max_episode_steps)
+            out.append((group, tid, vec_env, max_steps))
+        return out
+
+    def _task(self, i: int):
+        """Task ``i``'s vec env, opened fresh if an earlier switch closed it; one task open at a time."""
+        if self._open is not None and self._open != i:
+            self.tasks[self._open][2].close()
+            self._closed = {*getattr(self, "_closed", set()), self._open}
+        if i in getattr(self, "_closed", set()):
+            self.close()
+            self.tasks = self._make_tasks()
+            self._closed = set()
+        self._open = i
+        return self.tasks[i]
+
+    def close(self) -> None:
+        from lerobot.envs.utils import close_envs
+
+        if self._envs is not None:
+            close_envs(self._envs)
+            self._envs = None
+            self._open = None
+
+    def stack(self, method: str) -> tuple:
+        if method not in self._stacks:
+            policy_cfg = self.runner.policy_config(method)
+            self._stacks[method] = (*self._policy(policy_cfg), self.fingerprints[method])
+        return self._stacks[method]
+
+    def run(self, unit, emit) -> None:
+        group, tid, vec_env, max_steps = self._task(unit.task)
+        vec_env.call("set_wrapper_attr", "_max_episode_steps", max_steps)
+        task = f"{group}/{tid}"
+        ctx = (self.stack(unit.method), unit.method, task, group, tid, vec_env, max_steps,
+               self.cfg.grid_for(max_steps, unit.method))
+        batches_ = [list(b) for b in unit.batches]
+        if unit.forked:
+            self._run_fork_group(*ctx, batches_, emit)
+        else:
+            for batch in batches_:
+                emit(self._run_batch(*ctx, batch))
+
     def _policy(self, policy_cfg):
         from lerobot.envs.factory import make_env_pre_post_processors
         from lerobot.policies.factory import make_policy, make_pre_post_processors
@@ -202,125 +403,56 @@ class SweepRunner:
         bounds = state_bounds_for(self.cfg.env, policy_cfg)  # X-VLA perturbs its own 20-dim state
         return policy, pre, post, env_pre, env_post, policy_cfg, bounds
 
-    def fingerprint_components(self, method: str, policy_cfg) -> dict:
-        from lerobot.configs.policies import PreTrainedConfig
-
-        protocol = draccus.encode(self.cfg)
-        for name in NOT_IN_FINGERPRINT:
-            protocol.pop(name, None)
-        resolved = draccus.encode(policy_cfg, PreTrainedConfig)
-        resolved.pop("pretrained_path", None)  # the checkpoint's identity is hashed below
-        drop_later_defaults(protocol, resolved)
-        if self._checkpoint_id is None:
-            self._checkpoint_id = checkpoint_identity(self.cfg.policy_path)
-        return {
-            "protocol": protocol,
-            "method": {"name": method, "flags": list(self.cfg.methods[method]), "policy_config": resolved},
-            "checkpoint": self._checkpoint_id,
-            "env_render": getattr(self.cfg.env, "render_options", None),
-            "versions": versions(),
-        }
-
-    def run(self, progress: bool = True) -> int:
-        """Runs every pending episode; returns the number of rows written."""
-        from lerobot.envs.factory import make_env
-        from lerobot.envs.utils import close_envs
-        from lerobot.utils.utils import inside_slurm
-
-        cfg = self.cfg
-        self._locks = lock_methods(cfg.output_dir, list(cfg.methods))
-        existing = read_jsonl(self.rows_path) if self.rows_path.exists() else []
-        done = {r.key for r in existing}
-        # Fingerprint every method first: rows of a changed protocol are never resumed into.
-        configs, fps = {}, {}
-        for method in cfg.methods:
-            configs[method] = self.policy_config(method)
-            comps = self.fingerprint_components(method, configs[method])
-            fps[method] = digest(comps)
-            check_rows_match(existing, method, cfg.model, fps[method], comps, cfg.output_dir)
-            save_fingerprint(cfg.output_dir, fps[method], comps)
-        envs = make_env(cfg.env, n_envs=cfg.batch_size, use_async_envs=False)
-        tasks = [(g, tid, vec) for g, group in envs.items() for tid, vec in group.items()]
-        if cfg.max_tasks is not None:
-            tasks = tasks[: cfg.max_tasks]
-        plans = []  # (group, tid, vec_env, task, max_steps, method, grid, episodes)
-        for group, tid, vec_env in tasks:
-            max_steps = int(vec_env.call("_max_episode_steps")[0])
-            if cfg.max_episode_steps is not None:
-                max_steps = min(max_steps, cfg.max_episode_steps)
-            # Perturbation-major: every method's clean episodes, then every method's first perturbation,
-            # and so on, so that a sweep stopped part-way holds comparable rows for all methods.
-            grids = {m: cfg.grid_for(max_steps, m) for m in cfg.methods}
-            for block in [CLEAN, *cfg.perturbations]:
-                for method, grid in grids.items():
-                    episodes = plan_episodes(cfg, grid)
-                    mine = [e for e in episodes if e.perturbation == block]
-                    if mine:
-                        plans.append((group, tid, vec_env, f"{group}/{tid}", max_steps, method, grid, mine))
-        total = sum(len(p[-1]) for p in plans)
-        found = sum(_key(cfg, p[5], p[3], e) in done for p in plans for e in p[-1])
-        bar = tqdm(
-            total=total, initial=found, desc=f"lerobot-care-sweep {cfg.model}", unit="ep",
-            disable=not progress or inside_slurm(), dynamic_ncols=True,
-        )
-        if progress and found:
-            logger.info("resuming: %d of %d planned episodes found in %s", found, total, self.rows_path)
-        written = 0
-        stacks: dict[str, tuple] = {}  # one policy per method, built on first use, kept across tasks
-        try:
-            for j, (group, tid, vec_env, task, max_steps, method, grid, episodes) in enumerate(plans):
-                vec_env.call("set_wrapper_attr", "_max_episode_steps", max_steps)
-                todo = pending_batches(
-                    episodes, cfg.batch_size, lambda e, m=method, t=task: _key(cfg, m, t, e) in done
-                )
-                if todo and method not in stacks:
-                    stacks[method] = (*self._policy(configs[method]), fps[method])
-                bar.set_postfix_str(f"{method} {task}")
-                for batch in todo:
-                    rows = self._run_batch(stacks[method], method, task, group, tid, vec_env, batch, max_steps, grid)
-                    rows = [r for r in rows if r.key not in done]
-                    written += append_jsonl(self.rows_path, rows)
-                    done.update(r.key for r in rows)
-                    bar.update(len(rows))
-                if j + 1 == len(plans) or plans[j + 1][2] is not vec_env:
-                    vec_env.close()  # one task's simulators at a time
-        finally:
-            bar.close()
-            close_envs(envs)
-        if written:
-            write_parquet(self.rows_path)
-        return written
-
-    def _run_batch(self, stack, method, task, group, tid, vec_env, batch, max_steps, grid) -> list[EpisodeRecord]:
-        from lerobot.scripts import lerobot_eval
-
-        policy, pre, post, env_pre, env_post, policy_cfg, bounds, fp = stack
+    def _setup_batch(self, stack, task, vec_env, batch):
+        """Seeds, pinned init states, the policy-noise seed and the lazy-render wrapper of one batch."""
+        policy, env_post, policy_cfg = stack[0], stack[4], stack[5]
         cfg, n = self.cfg, vec_env.num_envs
         # Pad to the batch size with copies of the first episode; their results are dropped.
         padded = batch + [batch[0]] * (n - len(batch))
         seeds = [cfg.seed + e.index for e in padded]
         init_states = _set_init_states(vec_env, [e.index for e in padded])
-        perturbation = padded[0].perturbation
-        plan = None
-        if perturbation != CLEAN:
-            plan = PerturbationPlan(
-                make_perturbation(perturbation, policy_cfg), [e.armed_step for e in padded], duration=cfg.duration,
-                duration_unit=cfg.duration_unit,
-                bounds=bounds, seed=cfg.seed,
-                seeds=[key_seed(cfg.seed, task, e.perturbation, e.armed_step, e.index) for e in padded],
-            )
-        # Policy noise (Diffusion, flow matching) comes from the global RNG, drawn for the whole batch:
-        # it is keyed by the batch's first episode, so a resumed sweep redraws it exactly.
-        first = padded[0]
-        torch.manual_seed(key_seed(cfg.seed, "policy", task, first.perturbation, first.armed_step, first.index))
+        # Policy noise (Diffusion, flow matching) comes from the global RNG, drawn for the whole batch.
+        # It is keyed by the task and the batch's first episode index only, so that every grid cell of
+        # those episodes draws the noise of their clean run up to its armed step (as a fork does), and
+        # a resumed sweep redraws it exactly.
+        torch.manual_seed(key_seed(cfg.seed, "policy", task, padded[0].index))
         subs = lazy_render_envs(vec_env) if cfg.lazy_render else None
         if subs is not None:
-            env_post = LazyRender(env_post, policy, subs)
-            renders_before = sum(e.n_renders for e in subs)
+            env_post = LazyRender(env_post, policy, vec_env)
             # A finished env's later steps are discarded. Skipping them changes what that env's policy
             # row reads afterwards, which cannot affect the other rows of a deterministic policy only.
             for e in subs:
                 e.freeze_after_end = policy_cfg.type in DETERMINISTIC_TYPES
+        return padded, seeds, init_states, env_post
+
+    def _render_extra(self, vec_env, before: int | None) -> dict:
+        """Whether the batch rendered lazily, and how many frames it rendered."""
+        after = _renders(vec_env)
+        out = {"lazy_render": bool(self.cfg.lazy_render and after is not None)}
+        if after is not None and before is not None:
+            out["batch_renders"] = after - before
+        return out
+
+    def _plan(self, stack, task, padded) -> PerturbationPlan | None:
+        policy_cfg, bounds = stack[5], stack[6]
+        cfg, perturbation = self.cfg, padded[0].perturbation
+        if perturbation == CLEAN:
+            return None
+        return PerturbationPlan(
+            make_perturbation(perturbation, policy_cfg), [e.armed_step for e in padded], duration=cfg.duration,
+            duration_unit=cfg.duration_unit,
+            bounds=bounds, seed=cfg.seed,
+            seeds=[key_seed(cfg.seed, task, e.perturbation, e.armed_step, e.index) for e in padded],
+        )
+
+    def _run_batch(self, stack, method, task, group, tid, vec_env, max_steps, grid, batch) -> list[EpisodeRecord]:
+        """One batch replayed from reset through LeRobot's own rollout."""
+        from lerobot.scripts import lerobot_eval
+
+        policy, pre, post, env_pre = stack[:4]
+        padded, seeds, init_states, env_post = self._setup_batch(stack, task, vec_env, batch)
+        plan = self._plan(stack, task, padded)
+        renders_before = _renders(vec_env)
         start = time.perf_counter()
         with perturbing(plan):
             out = lerobot_eval.rollout(
@@ -329,11 +461,81 @@ class SweepRunner:
             )
         wall = time.perf_counter() - start
         _check_init_states(vec_env, [e.index for e in padded])
+        extra = {"batch_wall_s": wall, "forked": False, **self._render_extra(vec_env, renders_before)}
+        return self._rows(stack, method, task, group, tid, max_steps, grid, batch, seeds, init_states,
+                          out, last_corruptor(), plan, extra)
+
+    def _run_fork_group(self, stack, method, task, group, tid, vec_env, max_steps, grid, same_prefix, emit) -> None:
+        """Batches of one perturbation that share their episodes (one per armed step): the clean
+        episodes run once, with a snapshot at each armed step, and each batch continues from its
+        snapshot. Rows go to ``emit`` a batch at a time."""
+        from lerobot_care.evaluation.forking import Snapshot, SteppedRollout
+        from lerobot_care.evaluation.lerobot_eval_hooks import (
+            attach_action_transform,
+            max_episode_steps_override,
+        )
+        from lerobot_care.evaluation.perturbing import PerturbedEnvProcessor
+        from lerobot_care.perturbations.schedule import ObservationCorruptor
+
+        policy, pre, post, env_pre = stack[:4]
+        first = same_prefix[0]
+        padded, seeds, init_states, env_post = self._setup_batch(stack, task, vec_env, first)
+        plans = [self._plan(stack, task, b + [b[0]] * (len(padded) - len(b))) for b in same_prefix]
+        # The clean run carries a corruptor armed nowhere: it keeps the clean frames that packet loss
+        # copies from, exactly as each continuation's own corruptor would have kept them.
+        tracker = ObservationCorruptor(plans[0].perturbation, [None] * len(padded))
+        cap = max_episode_steps_override()
+        if cap is not None:  # as the lerobot-eval hook does for LeRobot's rollout
+            vec_env.call("set_wrapper_attr", "_max_episode_steps", min(cap, vec_env.call("_max_episode_steps")[0]))
+        wrapped = PerturbedEnvProcessor(env_pre, tracker, policy)
+        roll = SteppedRollout(vec_env, policy, wrapped, env_post, pre, post)
+        attach_action_transform(policy, wrapped, env_post, pre, post)
+        renders_before = _renders(vec_env)
+        start = time.perf_counter()
+        roll.start(seeds)
+        _check_init_states(vec_env, [e.index for e in padded])
+        snaps = {}
+        for t in sorted({b[0].armed_step for b in same_prefix}):
+            roll.run(until=t)
+            if roll.finished:
+                break  # every env ended before t: the later cells never hit
+            snaps[t] = (Snapshot.take(roll), tracker.clean_frames())
+        roll.run()
+        clean_out, clean_steps = roll.result(), roll.step
+        clean_log = Snapshot.take(roll) if len(snaps) < len(same_prefix) else None
+        prefix_wall = time.perf_counter() - start
+        prefix_renders = (_renders(vec_env) or 0) - (renders_before or 0)
+        for b, plan in zip(same_prefix, plans, strict=True):
+            t = b[0].armed_step
+            start = time.perf_counter()
+            corruptor = plan.corruptor(len(padded))
+            if t in snaps:
+                snap, clean_frames = snaps[t]
+                snap.restore(roll)
+                at_restore = _renders(vec_env) or 0
+                corruptor.resume_at(t, clean_frames)
+                wrapped.corruptor = corruptor
+                roll.run()
+                out = roll.result()
+                renders = (_renders(vec_env) or 0) - at_restore
+            else:  # the whole batch ended before t: the clean episodes are these episodes
+                clean_log.restore(roll)
+                out, renders = clean_out, 0
+                assert roll.step == clean_steps
+            extra = {
+                "batch_wall_s": time.perf_counter() - start, "forked": True, "fork_prefix_wall_s": prefix_wall,
+                **self._render_extra(vec_env, None), "batch_renders": renders, "fork_prefix_renders": prefix_renders,
+            }
+            emit(self._rows(stack, method, task, group, tid, max_steps, grid, b, seeds, init_states, out,
+                            corruptor, plan, extra))
+
+    def _rows(self, stack, method, task, group, tid, max_steps, grid, batch, seeds, init_states, out,
+              corruptor, plan, extra_batch) -> list[EpisodeRecord]:
+        policy, bounds, fp = stack[0], stack[6], stack[7]
+        cfg = self.cfg
         lengths = episode_lengths(out["done"])
-        summaries = annotate_perturbation(policy.care_episode_summaries(lengths), last_corruptor(), plan)
-        extra_batch = {"batch_wall_s": wall, "batch_size": n, "lazy_render": subs is not None}
-        if subs is not None:
-            extra_batch["batch_renders"] = sum(e.n_renders for e in subs) - renders_before
+        summaries = annotate_perturbation(policy.care_episode_summaries(lengths), corruptor, plan)
+        extra_batch = {"batch_size": len(seeds), **extra_batch}
         rows = []
         for i, ep in enumerate(batch):
             s = summaries[i]
@@ -350,6 +552,7 @@ class SweepRunner:
                     extra={
                         "group": group,
                         "inference_steps": s["inference_steps"],
+                        "action_digest": action_digest(out["action"][i, : lengths[i]]),
                         "strategy": s.get("strategy", {"name": "vanilla", "settings": {}, "batch": {}}),
                         "bounds_source": bounds.source_used_for(ep.perturbation)
                         if ep.perturbation != CLEAN else "unused",
@@ -358,6 +561,17 @@ class SweepRunner:
                 )
             )
         return rows
+
+
+def action_digest(actions: torch.Tensor) -> str:
+    """A short hash of the exact actions an episode executed (bitwise: equal digests, equal actions)."""
+    return hashlib.sha256(actions.contiguous().numpy().tobytes()).hexdigest()[:16]
+
+
+def _renders(vec_env) -> int | None:
+    """Frames rendered so far by the sub-envs (None without the lazy-render switch)."""
+    subs = lazy_render_envs(vec_env)
+    return None if subs is None else sum(e.n_renders for e in subs)
 
 
 def lock_methods(output_dir, methods: list[str]) -> list:

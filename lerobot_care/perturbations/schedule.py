@@ -187,6 +187,22 @@ class ObservationCorruptor:
         for k, v in images.items():
             self._clean[k][keep] = v[keep]
 
+    def clean_frames(self) -> dict | None:
+        """A copy of the clean frames kept so far (see ``_remember_clean``), for ``resume_at``."""
+        return None if self._clean is None else {k: v.clone() for k, v in self._clean.items()}
+
+    def resume_at(self, step: int, clean_frames: dict | None) -> None:
+        """Continue a rollout forked at ``step`` (a fresh corruptor, not yet fired): as if it had
+        seen the clean prefix, whose clean frames a corruptor armed nowhere kept (``clean_frames``).
+        Before its armed steps a corruptor changes nothing and draws no random numbers."""
+        if self.step != 0 or any(s.first_hit is not None for s in self.schedules):
+            raise RuntimeError("resume_at needs a fresh corruptor")
+        too_late = [t for t in self.armed_steps if t is not None and t < step]
+        if too_late:
+            raise ValueError(f"cannot resume at step {step}: an env is armed at {too_late[0]}, before it")
+        self.step = step
+        self._clean = None if clean_frames is None else {k: v.clone() for k, v in clean_frames.items()}
+
     @property
     def armed_steps(self) -> list[int | None]:
         return [s.armed_step for s in self.schedules]
