@@ -11,10 +11,11 @@ callbacks and returned observations, which a sweep does not use, are left out).
 
 A ``Snapshot`` holds everything that decides the rest of an episode:
 - the vector env's Python side, deep-copied: sub-envs and their wrappers, step counters, the env's
-  own RNGs, Gymnasium's autoreset flags, the last observation and rendered frame. MuJoCo models,
-  renderers and GL contexts are shared, not copied (they hold no episode state);
-- the physics: every ``mujoco.MjData`` reached from the env, copied whole; a restore sets its
-  integration state (``mj_setState``) and its derived arrays, so both are restored bit for bit;
+  own RNGs, Gymnasium's autoreset flags, the last observation and rendered frame. Renderers, GL
+  contexts and MuJoCo's other structs are shared, not copied (they hold no episode state);
+- the physics: every ``mujoco.MjData`` and ``mujoco.MjModel`` reached from the env, copied whole; a
+  restore sets the data's integration state (``mj_setState``) and every array of both in place, so the
+  state, its derived quantities and the model an env edits on reset are restored bit for bit;
 - the policy's Python state (CARE buffer and logs, LeRobot's action queues, Diffusion's observation
   history, strategy state), with its modules and config shared;
 - the torch, numpy and Python RNG states, and the rollout loop's own state.
@@ -108,8 +109,8 @@ def _scan(root, is_shared) -> tuple[dict[int, Any], list, list]:
         if isinstance(obj, _ATOMIC) or id(obj) in seen:
             continue
         seen.add(id(obj))
-        if isinstance(obj, mujoco.MjData):
-            memo[id(obj)] = obj
+        if isinstance(obj, (mujoco.MjData, mujoco.MjModel)):
+            memo[id(obj)] = obj  # shared, and copied whole into the snapshot (an env's reset edits its model)
             datas.append(obj)
         elif is_shared(obj):
             memo[id(obj)] = obj
@@ -205,7 +206,7 @@ class _Copied:
 @dataclass
 class Snapshot:
     env: _Copied  # the vector env's __dict__
-    physics: list[tuple[Any, Any]]  # (live MjData, its copy at the snapshot)
+    physics: list[tuple[Any, Any]]  # (live MjModel or MjData, its copy at the snapshot)
     policy: _Copied  # the policy's per-rollout attributes
     rng: dict[str, Any]
     loop: dict[str, Any]
@@ -245,34 +246,46 @@ class Snapshot:
         rollout.set_loop_state(self.loop)
 
 
-def _data_arrays(data) -> list[str]:
-    """Names of the ``mujoco.MjData`` fields that are plain numpy arrays (state and derived)."""
+def _arrays(obj) -> list[str]:
+    """Names of the fields of a MuJoCo struct that are writable numpy arrays."""
     names = []
-    for name in dir(type(data)):
+    for name in dir(type(obj)):
         if name.startswith("_"):
             continue
-        value = getattr(data, name, None)
+        value = getattr(obj, name, None)
         if isinstance(value, np.ndarray) and value.flags.writeable:
             names.append(name)
     return names
 
 
+def _copy_arrays(live, saved) -> None:
+    for name in _arrays(live):
+        src, dst = getattr(saved, name), getattr(live, name)
+        if dst.shape == src.shape:
+            dst[...] = src
+
+
 def _restore_physics(live, saved) -> None:
-    """Make ``live`` equal to ``saved``: the integration state through MuJoCo's own state API
-    (time, qpos, qvel, act, warm start, controls, applied forces, mocap, user data), then every
-    derived array (kinematics, inertia, contacts' forces ...) in place, which an env may read before
-    its next ``mj_step`` recomputes them."""
+    """Make ``live`` equal to ``saved``.
+
+    An ``MjModel``: every array in place. Envs edit their model between episodes (Meta-World moves
+    the task's objects through ``model.body_pos`` on reset), and Gymnasium's autoreset of an env that
+    finished during the clean run would otherwise leave the next episode's layout in the model.
+
+    An ``MjData``: the integration state through MuJoCo's own state API (time, qpos, qvel, act, warm
+    start, controls, applied forces, mocap, user data), then every derived array (kinematics,
+    inertia, contact forces ...) in place, which an env may read before its next ``mj_step``."""
     import mujoco
 
+    if isinstance(live, mujoco.MjModel):
+        _copy_arrays(live, saved)
+        _copy_arrays(live.opt, saved.opt)
+        return
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     state = np.empty(mujoco.mj_stateSize(saved.model, spec))
     mujoco.mj_getState(saved.model, saved, state, spec)
     mujoco.mj_setState(live.model, live, state, spec)
-    for name in _data_arrays(live):
-        src = getattr(saved, name)
-        dst = getattr(live, name)
-        if dst.shape == src.shape:
-            dst[...] = src
+    _copy_arrays(live, saved)
 
 
 def _successes(info: dict, n: int) -> list[bool]:

@@ -500,9 +500,9 @@ class UnitWorker:
             if roll.finished:
                 break  # every env ended before t: the later cells never hit
             snaps[t] = (Snapshot.take(roll), tracker.clean_frames())
-        roll.run()
-        clean_out, clean_steps = roll.result(), roll.step
-        clean_log = Snapshot.take(roll) if len(snaps) < len(same_prefix) else None
+        clean_out = clean_log = None
+        if len(snaps) < len(same_prefix):  # the loop stopped because the clean episodes all ended
+            clean_out, clean_log = roll.result(), Snapshot.take(roll)
         prefix_wall = time.perf_counter() - start
         prefix_renders = (_renders(vec_env) or 0) - (renders_before or 0)
         for b, plan in zip(same_prefix, plans, strict=True):
@@ -521,7 +521,6 @@ class UnitWorker:
             else:  # the whole batch ended before t: the clean episodes are these episodes
                 clean_log.restore(roll)
                 out, renders = clean_out, 0
-                assert roll.step == clean_steps
             extra = {
                 "batch_wall_s": time.perf_counter() - start, "forked": True, "fork_prefix_wall_s": prefix_wall,
                 **self._render_extra(vec_env, None), "batch_renders": renders, "fork_prefix_renders": prefix_renders,
