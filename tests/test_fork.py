@@ -54,12 +54,12 @@ class _Loop:
         self.state = dict(state)
 
 
-def _vec_env(n=2):
+def _vec_env(task="metaworld-button-press-topdown-v3", n=2):
     from lerobot.envs.factory import make_env
 
     from lerobot_care.envs.metaworld import CareMetaworldEnvConfig
 
-    cfg = CareMetaworldEnvConfig(task="metaworld-push-v3", image_size=SIZE, shadows=False)
+    cfg = CareMetaworldEnvConfig(task=task, image_size=SIZE, shadows=False)
     return next(iter(make_env(cfg, n_envs=n, use_async_envs=False).values()))[0]
 
 
@@ -71,8 +71,15 @@ def _trajectory(env, actions):
     return out
 
 
+def _same(a, b) -> bool:
+    return all(np.array_equal(x, y) for s, t in zip(a, b, strict=True) for x, y in zip(s, t, strict=True))
+
+
 @pytest.mark.sim
 def test_a_restored_snapshot_replays_the_same_future_bit_for_bit():
+    """Between taking and restoring a snapshot the env runs on and is even reset to another episode
+    (as Gymnasium's autoreset does to an env that finished during the clean run): button-press's reset
+    moves the button through ``model.body_pos``, so the model must be restored as well as the data."""
     from lerobot_care.evaluation import forking
 
     env = _vec_env()
@@ -89,16 +96,29 @@ def test_a_restored_snapshot_replays_the_same_future_bit_for_bit():
         noise = torch.rand(3)
         loop.policy.queue.append("later")
         for _ in range(2):  # one snapshot serves every continuation
+            env.reset(seed=[11, 12])  # another layout in the model
             snap.restore(loop)
             assert len(loop.policy.queue) == 1 and torch.equal(loop.policy.queue[0], torch.ones(2))
             assert torch.equal(torch.rand(3), noise)
-            again = _trajectory(env, actions)
-            for a, b in zip(first, again, strict=True):
-                assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
-        # The test sees a broken restore: without the physics copy the future differs.
-        snap.physics = []
+            assert _same(first, _trajectory(env, actions))
+        # The test sees a broken restore: without the model, the pixels differ (the button is elsewhere) ...
+        import mujoco
+
         snap.restore(loop)
-        assert not all(np.array_equal(a[1], b[1]) for a, b in zip(first, _trajectory(env, actions), strict=True))
+        no_model = forking.Snapshot.take(loop)  # the same moment as ``snap``
+        no_model.physics = [(a, b) for a, b in no_model.physics if not isinstance(a, mujoco.MjModel)]
+        env.reset(seed=[11, 12])
+        no_model.restore(loop)
+        assert first[0][1].tolist() == _trajectory(env, actions[:1])[0][1].tolist()  # the arm did restore
+        no_model.restore(loop)
+        assert not all(np.array_equal(a[0], b[0]) for a, b in zip(first, _trajectory(env, actions), strict=True))
+        # ... and without the physics at all, the state differs too.
+        snap.restore(loop)
+        no_physics = forking.Snapshot.take(loop)
+        no_physics.physics = []
+        env.reset(seed=[11, 12])
+        no_physics.restore(loop)
+        assert not _same(first, _trajectory(env, actions))
     finally:
         env.close()
 
