@@ -302,9 +302,10 @@ class SweepRunner:
 
 
 def split_steps(cfg: SweepConfig, policy_cfg) -> bool:
-    """Whether batches stop at grid-step boundaries: always when forking, and for a stochastic
-    policy, whose rows depend on their batch mates (the forked batches must be the same)."""
-    return cfg.fork or policy_cfg.type not in DETERMINISTIC_TYPES
+    """Whether batches stop at grid-step boundaries: always. A forked batch holds episodes k..k+n of
+    one grid cell, and a replayed batch must hold the same ones, because a policy's float arithmetic
+    (and through it a CARE decision) can depend on its batch mates, even for a deterministic policy."""
+    return True
 
 
 def unit_slices(cfg: SweepConfig, n_groups: int, n_batches: int) -> int:
