@@ -249,7 +249,14 @@ def compare_main(argv: list[str]) -> None:
     ways = args.ways.split(",")
     print(f"env={args.env} policy={ckpt} L={args.length} episodes/step={args.episodes} (log: {log})", flush=True)
 
+    cache: dict = {}
+
     def one(way: str, length: int) -> tuple[float, int]:
+        if (way, length) not in cache:
+            cache[way, length] = measure(way, length)
+        return cache[way, length]
+
+    def measure(way: str, length: int) -> tuple[float, int]:
         grid = list(range(0, length, 15))
         if way == "1":
             env = {**base_env, "OMP_NUM_THREADS": str(args.threads)}
