@@ -217,7 +217,7 @@ def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
 
 def _run_ray(cfg, fingerprints, units: list[Unit], emit: Emit) -> None:
     ray = _ray_init(cfg)
-    from ray.exceptions import RayActorError, WorkerCrashedError
+    from ray.exceptions import RayError, RayTaskError
 
     threads = threads_per_worker(cfg.workers)
     env_vars = {k: os.environ[k] for k in _FORWARDED_ENV if k in os.environ}
@@ -243,7 +243,9 @@ def _run_ray(cfg, fingerprints, units: list[Unit], emit: Emit) -> None:
             i, actor = running.pop(fut)
             try:
                 rows, pid = ray.get(fut)
-            except (RayActorError, WorkerCrashedError) as e:
+            except RayTaskError:
+                raise  # the unit itself failed (a bug or a bad setting): re-running it would fail again
+            except RayError as e:  # the worker died: killed, crashed, or stopped by Ray's memory monitor
                 attempts[i] += 1
                 if attempts[i] >= MAX_ATTEMPTS:
                     raise RuntimeError(f"unit {units[i].label()!r} lost its worker {MAX_ATTEMPTS} times; stopping") from e

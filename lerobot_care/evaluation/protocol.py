@@ -62,7 +62,7 @@ class SweepConfig:
     seed: int = 1000  # episode k of every grid cell uses seed + k (paired across methods and steps)
     policy_device: str = "cpu"
     output_dir: str = "outputs/sweep"
-    # Render a sub-env's cameras only at steps where its policy will read them (Meta-World). Rows are
+    # Render a sub-env's cameras only at steps where its policy will read them (Meta-World, LIBERO). Rows are
     # identical to eager rendering (tested); false renders every step as LeRobot's env does.
     lazy_render: bool = True
     # Run each (perturbation, episodes) group's clean episodes once and continue every grid cell from
