@@ -129,6 +129,45 @@ def _wire(link: Path, target: Path) -> str:
     return "linked"
 
 
+def _libero_paths(package: Path) -> dict[str, str]:
+    """hf-libero's folder config for the package at ``package`` (as its own first import writes it)."""
+    return {
+        "benchmark_root": str(package),
+        "bddl_files": str(package / "bddl_files"),
+        "init_states": str(package / "init_files"),
+        "datasets": str(package.parent / "datasets"),
+        "assets": str(package / "assets"),
+    }
+
+
+def ensure_libero_config() -> Path:
+    """Make hf-libero read its folders (task files, init states, assets) from *this* installation.
+
+    hf-libero reads them from ``$LIBERO_CONFIG_PATH/config.yaml`` (default ``~/.libero``), which
+    the first venv to import it writes and nothing updates. Another venv's file makes LIBERO load
+    that venv's task files, and fail once it is deleted. If the default file names another package,
+    this points ``LIBERO_CONFIG_PATH`` (for this process and its children) at a config next to this
+    venv instead; a ``LIBERO_CONFIG_PATH`` the user set is left alone. Call it before hf-libero is
+    imported. Returns the config folder in use."""
+    import yaml
+
+    if os.environ.get("LIBERO_CONFIG_PATH"):
+        return Path(os.environ["LIBERO_CONFIG_PATH"])
+    wanted = _libero_paths(_libero_package_dir())
+    home = Path.home() / ".libero"
+    try:
+        current = yaml.safe_load((home / "config.yaml").read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        current = None
+    if current is None or Path(str(current.get("benchmark_root", ""))).resolve() == Path(wanted["benchmark_root"]).resolve():
+        return home  # absent (hf-libero writes it for this package) or already this package's
+    here = Path(sys.prefix) / "libero_config"
+    here.mkdir(parents=True, exist_ok=True)
+    (here / "config.yaml").write_text(yaml.safe_dump(wanted))
+    os.environ["LIBERO_CONFIG_PATH"] = str(here)
+    return here
+
+
 def ensure_libero_assets(verbose: bool = False) -> Path:
     """Make hf-libero load its scene assets from the installed PyPI asset packages.
 
@@ -146,6 +185,7 @@ def ensure_libero_assets(verbose: bool = False) -> Path:
     if absent:
         raise LiberoAssetsError(f"Merged LIBERO assets at {root} lack {absent}; reinstall: {INSTALL_HINT}")
 
+    ensure_libero_config()
     link = _libero_package_dir() / "assets"
     try:
         action = _wire(link, root)

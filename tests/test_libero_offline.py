@@ -74,3 +74,26 @@ def test_lerobot_libero_env_resets_and_steps_offline(offline):
         assert reward.shape == terminated.shape == truncated.shape == (1,)
     finally:
         vec.close()
+
+
+def test_a_config_of_another_installation_is_not_used(tmp_path, monkeypatch):
+    """~/.libero/config.yaml written by another venv (here: a folder that no longer exists) must not
+    send this installation's LIBERO to that venv's task files."""
+    import yaml
+
+    home = tmp_path / "home"
+    (home / ".libero").mkdir(parents=True)
+    (home / ".libero" / "config.yaml").write_text(yaml.safe_dump({"benchmark_root": "/gone/venv/libero/libero"}))
+    monkeypatch.setattr(Path, "home", classmethod(lambda cls: home))
+    monkeypatch.delenv("LIBERO_CONFIG_PATH", raising=False)
+    here = libero_assets.ensure_libero_config()
+    assert os.environ["LIBERO_CONFIG_PATH"] == str(here) and here != home / ".libero"
+    written = yaml.safe_load((here / "config.yaml").read_text())
+    package = libero_assets._libero_package_dir()
+    assert written["benchmark_root"] == str(package) and written["init_states"] == str(package / "init_files")
+    # this installation's own file (or none) is used as it is; a user's LIBERO_CONFIG_PATH is respected
+    (home / ".libero" / "config.yaml").write_text(yaml.safe_dump(libero_assets._libero_paths(package)))
+    monkeypatch.delenv("LIBERO_CONFIG_PATH")
+    assert libero_assets.ensure_libero_config() == home / ".libero" and "LIBERO_CONFIG_PATH" not in os.environ
+    monkeypatch.setenv("LIBERO_CONFIG_PATH", str(tmp_path / "mine"))
+    assert libero_assets.ensure_libero_config() == tmp_path / "mine"
