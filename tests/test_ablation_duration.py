@@ -135,7 +135,7 @@ def test_the_eval_plan_carries_the_unit_and_the_sweep_passes_it():
     corruptor = plan.corruptor(2)
     assert all(s.duration_unit == "inferences" for s in corruptor.schedules)
     # The sweep builds its plan inside a rollout batch; its call site must pass the protocol's unit.
-    assert "duration_unit=cfg.duration_unit" in inspect.getsource(runner.SweepRunner._run_batch)
+    assert "duration_unit=cfg.duration_unit" in inspect.getsource(runner.UnitWorker._plan)
 
 
 def test_unit_is_part_of_the_fingerprinted_protocol(monkeypatch):

@@ -18,6 +18,9 @@ def install_libero() -> None:
 
     @functools.wraps(create_envs)
     def create_care_envs(self, *args, **kwargs):
+        from lerobot_care.libero_assets import ensure_libero_assets
+
+        ensure_libero_assets()  # first: it may point LIBERO_CONFIG_PATH elsewhere, read on LIBERO's import
         from lerobot_care.envs import libero
 
         libero.install()
