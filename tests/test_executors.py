@@ -11,7 +11,7 @@ import threading
 
 import pytest
 from test_fork import _rows
-from test_sweep_integrity import BIN, ENV, FEATURES_64, _protocol, _sweep
+from test_sweep_integrity import BIN, ENV, FEATURES_64, _protocol
 
 from lerobot_care.care.config import ConfigError
 from lerobot_care.checkpoints import METAWORLD_ACTION, TINY_ACT, save_checkpoint
@@ -21,6 +21,15 @@ from lerobot_care.evaluation.records import read_jsonl
 from lerobot_care.evaluation.runner import Episode, _slices, unit_slices
 
 MW = ["--env.type=metaworld", "--env.task=push-v3"]
+# One torch thread everywhere: the in-process sweep and every worker. Rows are compared bit for bit
+# (action digests), and float reductions can differ with the number of intra-op threads.
+ENV1 = {**ENV, "OMP_NUM_THREADS": "1"}
+
+
+def _sweep(protocol, ckpt, out, *extra):
+    cmd = [str(BIN / "lerobot-care-sweep"), f"--config_path={protocol}", f"--policy_path={ckpt}",
+           f"--output_dir={out}", *extra]  # fmt: skip
+    return subprocess.run(cmd, env=ENV1, capture_output=True, text=True, timeout=900)
 
 
 # ---- parse time ---------------------------------------------------------------------------------
@@ -93,7 +102,7 @@ def test_ray_rows_equal_local_rows_and_a_killed_worker_loses_nothing(tmp_path, s
     out = tmp_path / "ray"
     cmd = [str(BIN / "lerobot-care-sweep"), f"--config_path={proto}", f"--policy_path={ckpt}", f"--output_dir={out}",
            "--executor=ray", "--workers=2", "--ray.num_cpus=2"]
-    proc = subprocess.Popen(cmd, env=ENV, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(cmd, env=ENV1, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     lines, killed = [], []
 
     def read():
