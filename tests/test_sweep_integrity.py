@@ -65,10 +65,11 @@ def test_batches_are_formed_over_the_plan_so_a_resume_reforms_them():
     plan = plan_episodes(cfg, [0, 15])
     assert len(plan) == 2 + 2 * 2
     full = batches(plan, 3)
-    assert [len(b) for b in full] == [2, 3, 1]  # clean (2), then data_loss (4) in batches of 3
-    done = {plan[0], plan[3], plan[5]}  # batch 3 done; batches 1 and 2 each miss some episodes
+    assert [len(b) for b in full] == [2, 2, 2]  # clean (2), then data_loss at 0 and at 15: one cell per batch
+    assert all(len({(e.perturbation, e.armed_step) for e in b}) == 1 for b in full)
+    done = {plan[0], plan[2], plan[3], plan[5]}  # batch 2 done; batches 1 and 3 each miss an episode
     todo = pending_batches(plan, 3, lambda e: e in done)
-    assert todo == [full[0], full[1]]  # the same batches as uninterrupted, not a re-packing of the rest
+    assert todo == [full[0], full[2]]  # the same batches as uninterrupted, not a re-packing of the rest
     all_done = set(plan)
     assert pending_batches(plan, 3, lambda e: e in all_done) == []
     assert pending_batches(plan, 3, lambda e: e in set(plan) - {plan[-1]}) == [full[2]]

@@ -81,24 +81,25 @@ def key_seed(*parts) -> int:
     return int.from_bytes(hashlib.sha256(blob).digest()[:4], "big") & 0x7FFFFFFF
 
 
-def batches(episodes: list[Episode], size: int, split_steps: bool = False) -> list[list[Episode]]:
-    """Group the *planned* episodes by perturbation (one corruptor per rollout) into batches of <= size;
-    with ``split_steps``, also by armed step, so that a batch holds episodes 0..k of one grid cell,
-    as a forked batch does (a stochastic policy's rows depend on their batch mates).
+def batches(episodes: list[Episode], size: int) -> list[list[Episode]]:
+    """Group the *planned* episodes by grid cell (perturbation and armed step) into batches of <= size.
+
+    A batch never spans two cells: a forked batch holds episodes k..k+n of one cell, and a replayed
+    batch must hold the same ones, because a policy's float arithmetic (and through it a CARE
+    decision) can depend on its batch mates, even for a deterministic policy.
 
     Batches are formed over the whole plan, not over what is pending, so a resumed sweep re-forms
     exactly the batches of an uninterrupted one (rows are appended a whole batch at a time)."""
     out = []
-    by = (lambda e: (e.perturbation, e.armed_step)) if split_steps else (lambda e: e.perturbation)
-    for group in dict.fromkeys(by(e) for e in episodes):
-        same = [e for e in episodes if by(e) == group]
+    for cell in dict.fromkeys((e.perturbation, e.armed_step) for e in episodes):
+        same = [e for e in episodes if (e.perturbation, e.armed_step) == cell]
         out += [same[i : i + size] for i in range(0, len(same), size)]
     return out
 
 
-def pending_batches(episodes: list[Episode], size: int, is_done, split_steps: bool = False) -> list[list[Episode]]:
+def pending_batches(episodes: list[Episode], size: int, is_done) -> list[list[Episode]]:
     """The planned batches that still hold an episode not done (``is_done(episode) -> bool``)."""
-    return [b for b in batches(episodes, size, split_steps) if not all(is_done(e) for e in b)]
+    return [b for b in batches(episodes, size) if not all(is_done(e) for e in b)]
 
 
 def fork_groups(batch_list: list[list[Episode]]) -> list[list[list[Episode]]]:
@@ -256,8 +257,7 @@ class SweepRunner:
                     total += len(mine)
                     found += sum(_key(cfg, method, task, e) in done for e in mine)
                     todo = pending_batches(
-                        mine, cfg.batch_size, lambda e, m=method, t=task: _key(cfg, m, t, e) in done,
-                        split_steps(cfg, configs[method]),
+                        mine, cfg.batch_size, lambda e, m=method, t=task: _key(cfg, m, t, e) in done
                     )
                     if not todo:
                         continue
@@ -301,13 +301,6 @@ class SweepRunner:
         return written
 
 
-def split_steps(cfg: SweepConfig, policy_cfg) -> bool:
-    """Whether batches stop at grid-step boundaries: always. A forked batch holds episodes k..k+n of
-    one grid cell, and a replayed batch must hold the same ones, because a policy's float arithmetic
-    (and through it a CARE decision) can depend on its batch mates, even for a deterministic policy."""
-    return True
-
-
 def unit_slices(cfg: SweepConfig, n_groups: int, n_batches: int) -> int:
     """Into how many units one group of batches is cut: whole in one process; for N workers, so that
     there are about four units per worker (a forked slice replays its prefix up to its last step)."""
@@ -332,6 +325,7 @@ class UnitWorker:
         self._stacks: dict[str, tuple] = {}  # one policy per method, built on first use
         self._envs = None
         self._open: int | None = None  # the task whose simulators are open
+        self._closed: set[int] = set()  # tasks whose simulators an earlier switch closed
         self.tasks = self._make_tasks()
 
     def _make_tasks(self) -> list[tuple]:
@@ -354,8 +348,8 @@ class UnitWorker:
         """Task ``i``'s vec env, opened fresh if an earlier switch closed it; one task open at a time."""
         if self._open is not None and self._open != i:
             self.tasks[self._open][2].close()
-            self._closed = {*getattr(self, "_closed", set()), self._open}
-        if i in getattr(self, "_closed", set()):
+            self._closed.add(self._open)
+        if i in self._closed:
             self.close()
             self.tasks = self._make_tasks()
             self._closed = set()
